@@ -105,7 +105,14 @@ def test_solve_json_and_npz_agree(tmp_path):
     code, out, _ = run("solve", jpath, "--r-th", "0.5", "--json")
     assert code == 0
     res = json.loads(out)
-    assert set(res) == {"status", "value", "risk", "slack", "min_risk", "policy", "solve_ms"}
+    base = {"status", "value", "risk", "slack", "min_risk", "policy", "solve_ms"}
+    # the default (fast path) adds its certificate; the textbook LP gives the same optimum
+    assert base <= set(res) and res["method"] == "fast" and abs(res["gap"]) <= 1e-6
+    code, out, _ = run("solve", jpath, "--r-th", "0.5", "--json", "--method", "highs")
+    assert code == 0
+    ref = json.loads(out)
+    assert set(ref) == base
+    assert res["value"] == pytest.approx(ref["value"], abs=1e-9) and res["risk"] == pytest.approx(ref["risk"], abs=1e-9)
     g = 0.8
     v2 = 1 / (1 - g)  # V from the goal state
     # safe policy (action 1 at 0): stay w.p. .7, else reach the goal; v0 = g(.7 v0 + .3 v2); R = 0

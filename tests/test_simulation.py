@@ -194,16 +194,17 @@ def test_single_lp_failure_is_survived_and_the_goal_still_reached():
     assert res.summary["fallbacks"]["lp_error"] == 1 and not res.summary["rules"][0]["violated"]
 
 
-def test_infeasible_threshold_falls_back_to_the_minimum_risk_policy():
+@pytest.mark.parametrize("method", ["fast", "highs"])
+def test_infeasible_threshold_falls_back_to_the_minimum_risk_policy(method):
     # r_th below zero can never be met: every solve is infeasible and the controller follows
     # the minimum-risk policy the result carries. Every forward move near h slips into it with
-    # some probability, so the only zero-risk behaviour is to stay where it is.
-    res = run_hazard(synthesis=SynthesisConfig(r_th=-1.0), duration_s=5.0)
+    # some probability, so the zero-risk behaviour never comes near h and never reaches t.
+    res = run_hazard(synthesis=SynthesisConfig(r_th=-1.0, method=method), duration_s=5.0)
     s = res.summary
     assert s["solves"] > 0 and s["fallbacks"]["lp_infeasible"] == s["solves"] == s["num_fallbacks"]
     assert all("lp_infeasible" in r["events"] for r in res.trace if r["lp_ms"] is not None)
-    assert {r["move"] for r in res.trace if r["decision"]} == {"stay"}
-    assert {r["cell"] for r in res.trace} == {res.trace[0]["cell"]}
+    assert not any("h" in r["labels"].split("+") for r in res.trace)
+    assert all(r["px_m"] < HAZARD_X[0] for r in res.trace)
     assert s["risk_max"] == pytest.approx(0.0, abs=1e-9) and not s["rules"][0]["violated"]
     assert res.status == "timeout"
 
@@ -385,9 +386,9 @@ def test_method_and_thresholds_are_passed_through_and_bad_configs_refused():
         return solve(prod, **{k: v for k, v in kw.items() if k != "method"})
 
     res = run_hazard(duration_s=2.0, solve_fn=spy,
-                     synthesis=SynthesisConfig(gamma=0.7, r_s=0.4, r_h=0.9, K=2.0, method="someday-fast"))
+                     synthesis=SynthesisConfig(gamma=0.7, r_s=0.4, r_h=0.9, K=2.0, method="highs"))
     assert res.status == "timeout" and seen
-    assert all(kw["method"] == "someday-fast" and kw["gamma"] == 0.7 and kw["r_s"] == 0.4 and kw["r_h"] == 0.9
+    assert all(kw["method"] == "highs" and kw["gamma"] == 0.7 and kw["r_s"] == 0.4 and kw["r_h"] == 0.9
                and kw["K"] == 2.0 and isinstance(kw["initial"], int) for kw in seen)
     assert [kw["initial"] for kw in seen] == [r["z"] for r in res.trace if r["decision"] and r["lp_ms"] is not None]
 
@@ -399,6 +400,9 @@ def test_method_and_thresholds_are_passed_through_and_bad_configs_refused():
         ClosedLoop(m, g, ego, [Pedestrian("p", [(5, 0), (5, 5)], step_s=0.5)], "F t", [], car, START)
     with pytest.raises(ScenarioError, match="either r_th"):
         SynthesisConfig(r_th=1.0, r_s=0.5)
+    with pytest.raises(ScenarioError, match="method must be 'fast' or 'highs', got 'someday-fast'"):
+        SynthesisConfig(method="someday-fast")
+    assert SynthesisConfig().method == "fast"  # the closed loop's default is the exact fast path
     with pytest.raises(ScenarioError, match="decision_rule"):
         LoopConfig(decision_rule="argmax")
     with pytest.raises(ScenarioError, match="initial_state"):

@@ -94,8 +94,10 @@ def dfa(formula: str, kind: str | None, as_json: bool, draw: str | None) -> None
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (format in docs/cli.md).")
 @click.option("--all-initial", is_flag=True,
               help="Solve from every state at once (exact fast path): the value/risk map, with timings.")
+@click.option("--method", type=click.Choice(["fast", "highs"]), default="fast", show_default=True,
+              help="fast: the exact fast path (riskltl.lagrangian); highs: the textbook LP in HiGHS (the reference).")
 def solve(model: str, gamma: float, r_th: float | None, r_soft: float | None, r_hard: float | None,
-          K: float, as_json: bool, all_initial: bool) -> None:
+          K: float, as_json: bool, all_initial: bool, method: str) -> None:
     """Solve the risk LP on an explicit MDP MODEL (.json or .npz; format in docs/model-files.md).
 
     Give either --r-th (max V s.t. R <= r_th) or --r-soft and --r-hard
@@ -105,6 +107,7 @@ def solve(model: str, gamma: float, r_th: float | None, r_soft: float | None, r_
     \b
     Example:
       riskltl solve model.json --gamma 0.8 --r-th 1 --json
+      riskltl solve model.json --r-th 1 --method highs   # the textbook LP
     """
     from .model_file import load_model
     from .synthesis import solve as _solve
@@ -130,9 +133,9 @@ def solve(model: str, gamma: float, r_th: float | None, r_soft: float | None, r_
             click.echo(f"{z:<6} {amap.status[z]:<11} {amap.values[z]:<13.9g} {amap.risks[z]:<13.9g} {amap.min_risk[z]:.9g}")
         return
     if r_th is not None:
-        res = _solve(prod, gamma=gamma, r_th=r_th)
+        res = _solve(prod, gamma=gamma, r_th=r_th, method=method)
     else:
-        res = _solve(prod, gamma=gamma, r_s=r_soft, r_h=r_hard, K=K)
+        res = _solve(prod, gamma=gamma, r_s=r_soft, r_h=r_hard, K=K, method=method)
     if as_json:
         click.echo(json.dumps(res.to_json()))
         return
@@ -206,7 +209,7 @@ def run(scenario: str, out: str | None, overrides: tuple[str, ...], no_animation
     rm = s.get("risk_max")
     click.echo(f"  risk max {rm if rm is None else round(rm, 3)}, mean "
                f"{s['risk_mean'] if s.get('risk_mean') is None else round(s['risk_mean'], 3)}; "
-               f"{s.get('num_product_states')} product states; LP median {s.get('lp_ms_median') or 0:.1f} ms")
+               f"{s.get('num_product_states')} product states; LP median {s.get('lp_ms_median') or 0:.2f} ms")
     click.echo(f"wrote {folder}")
 
 

@@ -518,14 +518,15 @@ def table_rows() -> list[dict[str, Any]]:
             "paper_lp_ms": paper["lp_ms"], "solves": s["solves"], "method": sc.spec.synthesis.method,
             "goal_reached": s["goal"]["reached"],
         })
-        # the same run with the exact fast path of riskltl.lagrangian (same optimum, other solver)
-        _, _, fres = scenario_run(name, ("synthesis.method=fast",))
-        ft = [float(r["lp_ms"]) for r in fres.trace if r.get("lp_ms") is not None]
+        # the same run with the textbook LP in HiGHS (the reference; same optimum, other solver)
+        _, _, hres = scenario_run(name, ("synthesis.method=highs",))
+        ht = [float(r["lp_ms"]) for r in hres.trace if r.get("lp_ms") is not None]
         rows[-1].update({
-            "fast_lp_ms_median": float(np.median(ft)) if ft else None,
-            "fast_lp_ms_max": float(np.max(ft)) if ft else None,
-            "fast_risk_max": fres.summary["risk_max"], "fast_risk_mean": fres.summary["risk_mean"],
-            "fast_goal_time_s": fres.summary["goal"]["time_s"], "goal_time_s": s["goal"]["time_s"],
+            "textbook_lp_ms_median": float(np.median(ht)) if ht else None,
+            "textbook_lp_ms_p10": float(np.percentile(ht, 10)) if ht else None,
+            "textbook_lp_ms_p90": float(np.percentile(ht, 90)) if ht else None,
+            "textbook_risk_max": hres.summary["risk_max"], "textbook_risk_mean": hres.summary["risk_mean"],
+            "textbook_goal_time_s": hres.summary["goal"]["time_s"], "goal_time_s": s["goal"]["time_s"],
         })
     return rows
 
@@ -542,19 +543,20 @@ def _table(out: str, quick: bool) -> list[str]:
     lines = ["## Table — risk value and computation time of the three scenarios", "",
              "Default runs (improved LP, r_s = 1, r_h = 2, γ = 0.8). Risk: R of the solution from the current",
              "product state at each decision; maximal and mean over the run. State number: reachable product",
-             "states of the first decision. LP time: median (10th–90th percentile) of the solves of the run, this",
-             "machine, HiGHS (the textbook LP; the paper used Gurobi); the fast path is `method = \"fast\"`",
-             "(riskltl.lagrangian, exact), timed in a second run of each scenario. Paper values in parentheses.", "",
+             "states of the first decision. LP time: median (10th–90th percentile) of the solves of the run on this",
+             "machine with the default solver, the exact fast path (`method = \"fast\"`, riskltl.lagrangian); the",
+             "textbook LP in HiGHS (`method = \"highs\"`, the reference; the paper used Gurobi) is timed in a second",
+             "run of each scenario. Paper values in parentheses.", "",
              head, "|---|" + "---|" * len(rows)]
     lines.append("| Maximal risk | " + " | ".join(f"{_fmt(r['risk_max'], 2)} ({r['paper_risk_max']})" for r in rows) + " |")
     lines.append("| Average risk | " + " | ".join(f"{_fmt(r['risk_mean'], 2)} ({r['paper_risk_mean']})" for r in rows) + " |")
     lines.append("| State number | " + " | ".join(f"{r['states']} ({r['paper_states']})" for r in rows) + " |")
-    lines.append("| Computation time / ms | " + " | ".join(
-        f"{_fmt(r['lp_ms_median'], 1)} [{_fmt(r['lp_ms_p10'], 0)}–{_fmt(r['lp_ms_p90'], 0)}] ({r['paper_lp_ms']})" for r in rows) + " |")
-    lines.append("| LP time, fast exact path / ms (median, max) | " + " | ".join(
-        f"{_fmt(r['fast_lp_ms_median'], 2)}, {_fmt(r['fast_lp_ms_max'], 1)}" for r in rows) + " |")
-    lines.append("| Max / mean risk with the fast path | " + " | ".join(
-        f"{_fmt(r['fast_risk_max'], 2)} / {_fmt(r['fast_risk_mean'], 2)}" for r in rows) + " |")
+    lines.append("| Computation time / ms, fast path | " + " | ".join(
+        f"{_fmt(r['lp_ms_median'], 2)} [{_fmt(r['lp_ms_p10'], 2)}–{_fmt(r['lp_ms_p90'], 2)}] ({r['paper_lp_ms']})" for r in rows) + " |")
+    lines.append("| Computation time / ms, textbook LP (HiGHS) | " + " | ".join(
+        f"{_fmt(r['textbook_lp_ms_median'], 1)} [{_fmt(r['textbook_lp_ms_p10'], 0)}–{_fmt(r['textbook_lp_ms_p90'], 0)}]" for r in rows) + " |")
+    lines.append("| Max / mean risk with the textbook LP | " + " | ".join(
+        f"{_fmt(r['textbook_risk_max'], 2)} / {_fmt(r['textbook_risk_mean'], 2)}" for r in rows) + " |")
     lines.append("| Composed world states | " + " | ".join(str(r["composed_states"]) for r in rows) + " |")
     lines.append("| Goal reached | " + " | ".join("yes" if r["goal_reached"] else "no" for r in rows) + " |")
     lines += ["", "CSV: [table.csv](table.csv).", ""]

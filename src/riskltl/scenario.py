@@ -257,7 +257,8 @@ class SynthesisSpec:
     r_h: float | None = _opt(None, "Hard threshold of the improved LP; default 2 (when `r_th` is unset).", "cost units")
     K: float = _opt(1.0, "Weight of the slack ξ in the improved LP.", "1")
     cost: Literal["per-step", "absorbing"] = _opt("per-step", "Cost semantics of the rules (SPEC §3).")
-    method: str = _opt("highs", "Solver method passed to `riskltl.synthesis.solve`.")
+    method: Literal["fast", "highs"] = _opt(
+        "fast", "Solver: `fast` (exact fast path, riskltl.lagrangian) or `highs` (textbook LP, the reference).")
 
 
 @dataclass(kw_only=True)

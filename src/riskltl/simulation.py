@@ -39,7 +39,7 @@ Examples
 --------
 >>> cfg = SynthesisConfig(r_th=0.5)
 >>> cfg.solve_kwargs()
-{'gamma': 0.8, 'r_th': 0.5, 'method': 'highs'}
+{'gamma': 0.8, 'r_th': 0.5, 'method': 'fast'}
 >>> LoopConfig(duration_s=5, decision_period_s=1).steps(0.1)
 (50, 10)
 """
@@ -119,7 +119,8 @@ class SynthesisConfig:
     cost
         Cost semantics of the product, ``"per-step"`` or ``"absorbing"`` (SPEC §3).
     method
-        Passed unchanged to ``solve(..., method=...)`` (default ``"highs"``).
+        Passed to ``solve(..., method=...)``: ``"fast"`` (default; the exact fast path of
+        :mod:`riskltl.lagrangian`) or ``"highs"`` (the textbook LP in HiGHS, the reference).
     """
 
     gamma: float = 0.8
@@ -128,7 +129,7 @@ class SynthesisConfig:
     r_h: float | None = None
     K: float = 1.0
     cost: str = "per-step"
-    method: str = "highs"
+    method: str = "fast"
 
     def __post_init__(self) -> None:
         g = _num("SynthesisConfig: gamma", self.gamma)
@@ -142,8 +143,8 @@ class SynthesisConfig:
         _num("SynthesisConfig: K", self.K, positive=True)
         if self.cost not in ("per-step", "absorbing"):
             raise ScenarioError(f"SynthesisConfig: cost must be 'per-step' or 'absorbing', got {self.cost!r}")
-        if not isinstance(self.method, str) or not self.method:
-            raise ScenarioError(f"SynthesisConfig: method must be a non-empty string, got {self.method!r}")
+        if self.method not in ("fast", "highs"):
+            raise ScenarioError(f"SynthesisConfig: method must be 'fast' or 'highs', got {self.method!r}")
 
     def solve_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :func:`riskltl.synthesis.solve` (without ``initial``)."""
