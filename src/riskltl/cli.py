@@ -275,6 +275,97 @@ def bench(as_json: bool, max_states: int | None, out: str | None, only: tuple[st
     click.echo(json.dumps(res) if as_json else format_table(res))
 
 
+@cli.command()
+@click.argument("scenarios", nargs=-1, required=True)
+@click.option("--sim", type=click.Choice(["highway", "builtin"]), default="highway", show_default=True,
+              help="highway: highway-env holds the truth (extra riskltl[highway]); builtin: our own simulation.")
+@click.option("--seeds", type=int, default=100, show_default=True, help="Episodes per scenario and planner.")
+@click.option("--first-seed", type=int, default=0, show_default=True, help="Seeds run from here on.")
+@click.option("--jobs", type=int, default=1, show_default=True, help="Worker processes.")
+@click.option("--planner", "planners", multiple=True, type=click.Choice(["riskltl", "classic", "idm"]),
+              help="Planners to compare (repeatable); default riskltl, classic and, in highway-env, idm.")
+@click.option("--classic-p-max", type=float, default=0.05, show_default=True,
+              help="The classic planner's bound on the probability of violating a rule.")
+@click.option("--render-seed", type=int, default=None, metavar="SEED",
+              help="Also keep rendered frames (a strip and a GIF) of this seed's episodes.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VALUE",
+              help="Override a scenario key in every episode (repeatable), as for `riskltl run`.")
+@click.option("--out", type=click.Path(file_okay=False), default="out/evaluate", show_default=True)
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, jobs: int,
+             planners: tuple[str, ...], classic_p_max: float, render_seed: int | None, overrides: tuple[str, ...],
+             out: str, no_progress: bool) -> None:
+    """Run SCENARIOS for many seeds and planners; rates and means with 95% confidence intervals.
+
+    SCENARIOS are bundled names (riskltl/data: highway_turn, highway_pedestrian,
+    highway_construction, pedestrian, ...) or files. Per scenario and planner: success rate
+    (goal without collision), collision rate, each rule's violation rate and duration, time
+    to goal, smallest gap to each kind of road user. Writes OUT/report.md (tables and
+    figures), OUT/summary.json and OUT/records.jsonl (one line per episode, appended as they
+    finish: an interrupted run keeps what it has).
+
+    Planners: riskltl (the risk-aware LP), classic (max. probability of reaching the goal
+    subject to P(violating a rule) <= --classic-p-max, undiscounted, no severities), idm
+    (highway-env's own IDM ego; highway only).
+
+    \b
+    Examples:
+      riskltl evaluate highway_turn --seeds 20 --jobs 2
+      riskltl evaluate highway_pedestrian highway_construction --seeds 100 --jobs 2 --render-seed 0
+      riskltl evaluate pedestrian --sim builtin --seeds 50
+    """
+    from .episode import resolve_scenario, run_episode
+    from .evaluation import EpisodeTask
+    from .evaluation import evaluate as _evaluate
+
+    if seeds < 1:
+        raise click.UsageError(f"--seeds must be >= 1, got {seeds}")
+    if first_seed < 0:
+        raise click.UsageError(f"--first-seed must be >= 0, got {first_seed}")
+    if jobs < 1:
+        raise click.UsageError(f"--jobs must be >= 1, got {jobs}")
+    if not 0.0 <= classic_p_max <= 1.0:
+        raise click.UsageError(f"--classic-p-max must lie in [0, 1], got {classic_p_max}")
+    chosen = list(planners) or (["riskltl", "classic", "idm"] if sim == "highway" else ["riskltl", "classic"])
+    if "idm" in chosen and sim != "highway":
+        raise click.UsageError("--planner idm is highway-env's own ego: it needs --sim highway")
+    if sim == "highway":
+        from .highway import require_highway
+
+        require_highway()
+    from .scenario import Scenario
+
+    for name in scenarios:  # fail early, before any worker starts
+        sc = Scenario.load(resolve_scenario(name), overrides=overrides)
+        if sim == "highway" and sc.spec.highway is None:
+            raise click.UsageError(f"scenario {name!r} has no [highway] table, so it cannot run in highway-env; "
+                                   "the bundled highway scenarios are highway_turn, highway_pedestrian and "
+                                   "highway_construction")
+    tasks = []
+    for name in scenarios:
+        for planner in chosen:
+            for seed in range(first_seed, first_seed + seeds):
+                opts: list[tuple[str, object]] = [("classic_p_max", classic_p_max)]
+                if overrides:
+                    opts.append(("set", tuple(overrides)))
+                if render_seed is not None and seed == render_seed:
+                    opts.append(("render", True))
+                tasks.append(EpisodeTask(name, sim, planner, seed, out_dir=os.path.join(out, "episodes")
+                                         if render_seed == seed else None, options=tuple(opts)))
+    res = _evaluate(tasks, run_episode, out, jobs=jobs, progress=not no_progress,
+                    title=f"riskltl evaluate ({sim}): {', '.join(scenarios)}")
+    click.echo(f"{len(res.records)} episodes, {res.n_error} errors; report: {res.paths.get('report')}")
+    for g in res.summary["groups"]:
+        sr, cr = g["success"], g["collision"]
+
+        def pct(r: dict) -> str:
+            return "-" if r["rate"] is None else f"{100 * r['rate']:.0f}% [{100 * r['ci'][0]:.0f}, {100 * r['ci'][1]:.0f}]"
+
+        click.echo(f"  {g['scenario']:<22} {g['planner']:<8} success {pct(sr):<16} collision {pct(cr)}")
+    if res.n_error:
+        raise click.ClickException(f"{res.n_error} episode(s) failed; their errors are in {res.paths.get('report')}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``riskltl`` script."""
     cli.main(args=argv, prog_name="riskltl", standalone_mode=True)

@@ -18,6 +18,7 @@ __all__ = [
     "ModelError",
     "ScenarioError",
     "SolverError",
+    "MissingExtraError",
 ]
 
 
@@ -74,3 +75,7 @@ class ScenarioError(RiskLTLError, ValueError):
 
 class SolverError(RiskLTLError, RuntimeError):
     """An LP solver failed for a reason other than infeasibility."""
+
+
+class MissingExtraError(RiskLTLError, ImportError):
+    """An optional dependency (a pip extra such as ``riskltl[highway]``) is not installed."""

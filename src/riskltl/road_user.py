@@ -523,6 +523,10 @@ class OncomingVehicle(_PathUser):
         :func:`riskltl.risk_field.collision_weights`).
     speed_run_mps
         Fixes the run's speed [m/s] instead of drawing it.
+    p_arrive
+        Chain only: per-step probability that, once ``gone``, another vehicle appears at the
+        start of the path (default 0: ``gone`` is absorbing). A model of a stream of traffic;
+        the simulated truth is still one vehicle.
 
     Examples
     --------
@@ -545,9 +549,11 @@ class OncomingVehicle(_PathUser):
         p_forward: float | None = None,
         label: str | None = None,
         speed_run_mps: float | None = None,
+        p_arrive: float = 0.0,
     ) -> None:
         super().__init__(name, path, speed_mps, step_s, n_positions)
         w = self._what()
+        self.p_arrive = _probability(f"{w}: p_arrive", p_arrive)
         try:
             self.speed_std_mps = float(speed_std_mps)
         except (TypeError, ValueError) as exc:
@@ -590,7 +596,7 @@ class OncomingVehicle(_PathUser):
         names = [f"lane_{i}" for i in range(n)] + ["gone"]
         pf = self.p_forward
         rows: list[dict[int, float]] = [{i: 1 - pf, i + 1: pf} for i in range(n)]
-        rows.append({n: 1.0})
+        rows.append({n: 1.0} if self.p_arrive == 0 else {n: 1 - self.p_arrive, 0: self.p_arrive})
         on = frozenset() if self.label is None else frozenset({self.label})
         labels = [on] * n + [frozenset()]
         return _chain(rows, 0, labels, names, self.name)

@@ -215,6 +215,8 @@ class VehicleUserSpec:
     n_positions: int | None = _opt(None, "Lane states; default `ceil(length / (speed · step))`.")
     p_forward: float | None = _opt(None, "Chain: probability per step of advancing; default from the speed.", "1")
     label: str | None = _opt(None, "Optional atom true while the vehicle is on its lane.")
+    p_arrive: float = _opt(0.0, "Chain: probability per step that another vehicle appears at the path's start "
+                           "once this one is gone (a stream of traffic; 0: `gone` is absorbing).", "1")
     length_m: float = _opt(4.5, "Body length (risk field, pictures).", "m")
     width_m: float = _opt(1.8, "Body width (risk field, pictures).", "m")
 
@@ -300,6 +302,44 @@ class SimulationSpec:
 
 
 @dataclass(kw_only=True)
+class HighwaySpec:
+    """Running the scenario in highway-env (`riskltl evaluate --sim highway`; extra `riskltl[highway]`).
+
+    Coordinates are the scenario's (y up); highway-env's screen frame (y down) is mirrored.
+    """
+
+    env: Literal["intersection", "crossing", "construction"] = _req(
+        "The world: `intersection` (stock `intersection-v2`, its IDM traffic, our light), `crossing` (a "
+        "straight two-lane road, a walking pedestrian on a marked crosswalk), `construction` (a two-way road, "
+        "obstacles in the ego lane, oncoming IDM traffic).")
+    conflict_zones: dict[str, list[list[float]]] = _opt(
+        {}, "Per `vehicle` road user (by name): rectangles `[x_lo, x_hi, y_lo, y_hi]` (their union) where it "
+        "meets the ego. The real vehicle heading into them that reaches them first is mapped onto that model "
+        "vehicle's path by its time to reach them (every `vehicle` road user needs an entry).", "m")
+    spawn_per_s: float = _opt(
+        0.6, "intersection: probability per second of spawning a vehicle (the stock env spawns with 0.6 per "
+        "1 s policy step; we step at 10 Hz and scale it).", "1/s")
+    initial_vehicles: int = _opt(10, "intersection: vehicles placed at the start (stock 10).")
+    road_x_m: list[float] = _opt([-50.0, 150.0], "crossing, construction: start and end of the road.", "m", length=2)
+    ego_lane_y_m: float = _opt(2.0, "crossing, construction: centre line of the ego lane (eastbound); the "
+                               "opposite lane lies one lane width north.", "m")
+    lane_width_m: float = _opt(4.0, "crossing, construction: lane width.", "m")
+    crosswalk_x_m: list[float] | None = _opt(None, "crossing: the marked crosswalk's x range (drawn).", "m", length=2)
+    obstacles: list[list[float]] = _opt([], "construction: obstacle centres `[x, y]` (collidable 2 m squares).", "m")
+    oncoming_vehicles: int = _opt(3, "construction: oncoming IDM vehicles in the opposite lane.")
+    oncoming_first_m: list[float] = _opt(
+        [20.0, 80.0], "construction: distance of the first oncoming vehicle east of the obstacles, uniform.", "m",
+        length=2)
+    oncoming_gap_m: list[float] = _opt([25.0, 70.0], "construction: gap between successive oncoming vehicles, "
+                                       "uniform.", "m", length=2)
+    oncoming_speed_mps: float = _opt(8.0, "construction: speed of the oncoming vehicles.", "m/s")
+    screen_px: list[int] = _opt([600, 600], "Rendered frame size `[width, height]`.", "px", length=2)
+    scaling_px_per_m: float = _opt(7.0, "Rendered scale.", "px/m")
+    view_centre_m: list[float] | None = _opt(None, "Fixed centre of the rendered view `[x, y]`; default: follow "
+                                             "the ego.", "m", length=2)
+
+
+@dataclass(kw_only=True)
 class ScenarioSpec:
     """A whole scenario file."""
 
@@ -315,6 +355,7 @@ class ScenarioSpec:
     vehicle: VehicleSpec = _opt(None, "The bicycle model (`[vehicle]`).")
     mpc: MPCSpec = _opt(None, "The MPC (`[mpc]`).")
     simulation: SimulationSpec = _opt(None, "The closed loop (`[simulation]`).")
+    highway: HighwaySpec | None = _opt(None, "How to run it in highway-env (`[highway]`, optional).")
 
 
 _SECTION_DEFAULTS = {"abstraction": AbstractionSpec, "synthesis": SynthesisSpec, "vehicle": VehicleSpec,
@@ -406,10 +447,10 @@ def _convert(ctx: _Ctx, tp: Any, value: Any, key: str, meta: Mapping[str, Any] |
         return value
     if origin in (Union, types.UnionType):
         opts = [a for a in args if a is not type(None)]
-        if all(dataclasses.is_dataclass(a) for a in opts):
-            return _convert_user(ctx, value, key)
         if len(opts) == 1:
             return _convert(ctx, opts[0], value, key, meta)
+        if all(dataclasses.is_dataclass(a) for a in opts):
+            return _convert_user(ctx, value, key)
         # list | dict: choose by the TOML type
         for a in opts:
             o = typing.get_origin(a)
@@ -881,7 +922,7 @@ def _build(spec: ScenarioSpec, file: str | None) -> BuiltScenario:
         else:
             obj = wrap(k, OncomingVehicle, u.name, u.path, speed_mps=u.speed_mps, speed_std_mps=u.speed_std_mps,
                        step_s=a.step_s, n_positions=u.n_positions, p_forward=u.p_forward, label=u.label,
-                       speed_run_mps=u.speed_run_mps)
+                       speed_run_mps=u.speed_run_mps, p_arrive=u.p_arrive)
         users.append(obj)
     world = wrap("road_users", compose, ego, *(u.chain() for u in users))
     carried = set(world.aps)
@@ -1201,6 +1242,7 @@ def schema_markdown() -> str:
     _section(VehicleSpec, "vehicle", lines)
     _section(MPCSpec, "mpc", lines)
     _section(SimulationSpec, "simulation", lines)
+    _section(HighwaySpec, "highway", lines)
     lines += [
         "## Collision rules",
         "",

@@ -57,7 +57,7 @@ import subprocess
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -78,6 +78,7 @@ __all__ = [
     "Footprint",
     "Event",
     "ClosedLoop",
+    "ExternalWorld",
     "SimulationResult",
     "simulate",
     "collision_rule",
@@ -728,6 +729,33 @@ class _Monitor:
         return self.q is not None and bool(self.final[self.q])
 
 
+class ExternalWorld(Protocol):
+    """An external simulator the closed loop can drive instead of its own (``ClosedLoop(world=...)``).
+
+    States are in the planner's frame: ``[p_x [m], p_y [m], θ [rad], v [m/s]]`` of the rear axle.
+    """
+
+    #: True when the simulator drives the ego itself (a baseline): the loop then only records.
+    drives_itself: bool
+
+    def reset(self, seed: int) -> np.ndarray:
+        """Start an episode with ``seed``; return the ego state."""
+        ...
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Apply ``u = [φ [rad], a [m/s²]]`` for one ``dt_s``; return the new ego state."""
+        ...
+
+    def row(self) -> dict[str, Any]:
+        """Extra trace columns for the current step (the same keys every step); a true
+        ``"sim_collision"`` ends the run with status ``"collision"``."""
+        ...
+
+    def summary(self) -> dict[str, Any]:
+        """Episode facts for the run's summary (``summary["external"]``)."""
+        ...
+
+
 class ClosedLoop:
     """The closed loop of one scene (see the module docstring and ``docs/simulation.md``).
 
@@ -760,7 +788,13 @@ class ClosedLoop:
     footprint
         :class:`Footprint`.
     solve_fn
-        Replaces :func:`riskltl.synthesis.solve` (same signature; used for failure injection).
+        Replaces :func:`riskltl.synthesis.solve` (same signature; used for failure injection and
+        for other planners, e.g. :func:`riskltl.reachability.classic_solve_fn`).
+    world
+        An external simulator that holds the truth instead of ``bicycle`` and the road users'
+        own simulation (:class:`ExternalWorld`, e.g. :class:`riskltl.highway.HighwayWorld`): the
+        loop reads the ego state from it and sends it the MPC input; ``users`` then read their
+        state from it too. Its extra trace columns are :meth:`ExternalWorld.row`.
     """
 
     def __init__(
@@ -779,6 +813,7 @@ class ClosedLoop:
         loop: LoopConfig | None = None,
         footprint: Footprint | None = None,
         solve_fn: Callable[..., Any] | None = None,
+        world: "ExternalWorld | None" = None,
     ) -> None:
         if not isinstance(semantic_map, SemanticMap):
             raise ScenarioError(f"ClosedLoop: semantic_map must be a SemanticMap, got {type(semantic_map).__name__}")
@@ -813,6 +848,11 @@ class ClosedLoop:
                 or not isinstance(self.footprint, Footprint):
             raise ScenarioError("ClosedLoop: synthesis, loop and footprint must be SynthesisConfig, LoopConfig, Footprint")
         self.solve_fn = solve_fn if solve_fn is not None else _synthesis.solve
+        for name in ("reset", "step", "row", "summary"):
+            if world is not None and not callable(getattr(world, name, None)):
+                raise ScenarioError(f"ClosedLoop: world must provide {name}() (see ExternalWorld), "
+                                    f"got {type(world).__name__}")
+        self.external = world
         if not callable(self.solve_fn):
             raise ScenarioError(f"ClosedLoop: solve_fn must be callable, got {type(solve_fn).__name__}")
         self.dt_s = float(bicycle.params.dt_s)
@@ -1003,8 +1043,14 @@ class _Run:
         self.status: str | None = None  # set by a failure: off_map / aborted
         self.dead = False  # the vehicle model itself failed: no further rows
         self.users_frozen = False
+        self.sim_crashed = False
         self.goal_time: float | None = None
         self.x = cl.initial_state.copy()
+        if cl.external is not None:
+            self.x = np.asarray(cl.external.reset(int(cl.loop.seed)), dtype=float).ravel()
+            if self.x.shape != (4,) or not np.all(np.isfinite(self.x)):
+                raise ScenarioError(f"ClosedLoop: the world's reset gave the ego state {self.x.tolist()}, "
+                                    "expected 4 finite numbers [p_x, p_y, θ, v]")
         self.prev_coll = [False] * len(cl.users)
         self.prev_viol = [False] * self.nr
         self.logged_errors: set[str] = set()
@@ -1108,6 +1154,14 @@ class _Run:
                     self.emit("collision", f"ego footprint overlaps {u.name!r}", logging.WARNING)
             self.prev_coll[j] = hit
             hit_any |= hit
+        if cl.external is not None:
+            extra = cl.external.row()
+            row.update(extra)
+            if extra.get("sim_collision") and not self.sim_crashed:
+                self.sim_crashed = True
+                self.emit("collision", f"the simulator reports a crash: {extra.get('sim_crash_with') or 'unknown'}",
+                          logging.WARNING)
+            hit_any |= bool(extra.get("sim_collision"))
         row["collision"] = int(hit_any)
 
     def build(self, world_flat: int, code: int | None = None) -> None:
@@ -1227,7 +1281,10 @@ class _Run:
     def step_world(self, u: np.ndarray) -> None:
         cl = self.cl
         try:
-            x_next = np.asarray(cl.bicycle.step(self.x, u, self.rng_vehicle), dtype=float)
+            if cl.external is not None:
+                x_next = np.asarray(cl.external.step(np.asarray(u, dtype=float)), dtype=float).ravel()
+            else:
+                x_next = np.asarray(cl.bicycle.step(self.x, u, self.rng_vehicle), dtype=float)
             if x_next.shape != (4,) or not np.all(np.isfinite(x_next)):
                 raise FloatingPointError(f"bicycle step returned {x_next.tolist()}")
         except Exception as exc:
@@ -1290,7 +1347,16 @@ class _Run:
             if self.mode in ("goal_stop", "safe_stop") and abs(float(self.x[3])) <= L.stop_speed_mps:
                 self.emit("stopped", f"stopped at v = {float(self.x[3]):.3f} m/s")
                 last = True
-            if not last:
+            if self.sim_crashed:  # the simulator's ego cannot drive on after a crash
+                self.status = self.status or "collision"
+                last = True
+            external = cl.external is not None and bool(getattr(cl.external, "drives_itself", False))
+            if external and self.goal_mon.accepted:
+                last = True
+            if not last and external:  # the simulator drives the ego (a baseline): record only
+                row["mpc_status"], row["move"] = "external", ""
+                self.step_world(np.zeros(2))
+            elif not last:
                 if self.mode == "drive" and k % spd == 0 and obs is not None:
                     try:
                         self.decide(row, obs[0], obs[1])
@@ -1309,6 +1375,8 @@ class _Run:
         status = self.status if self.status is not None else ("goal_reached" if self.goal_mon.accepted else "timeout")
         summary = cl._summary(self.rows, self.events, status, self.goal_time, self.sizes, self.build_ms, self.lp_ms,
                               self.mpc_ms, self.risks, self.values, self.counts, self.viol_decisions)
+        if cl.external is not None:
+            summary["external"] = _jsonable(cl.external.summary())
         return SimulationResult(
             status=status, trace=self.rows, columns=tuple(self.rows[0].keys()), summary=summary, events=self.events,
             semantic_map=cl.semantic_map, grid=cl.grid, users=cl.users, user_columns=cl.user_columns,
@@ -1331,9 +1399,10 @@ def simulate(
     loop: LoopConfig | None = None,
     footprint: Footprint | None = None,
     solve_fn: Callable[..., Any] | None = None,
+    world: ExternalWorld | None = None,
 ) -> SimulationResult:
     """Run one closed loop; the parameters are those of :class:`ClosedLoop`."""
     return ClosedLoop(
         semantic_map, grid, ego_mdp, users, goal, rules, bicycle, initial_state, mpc=mpc, synthesis=synthesis,
-        loop=loop, footprint=footprint, solve_fn=solve_fn,
+        loop=loop, footprint=footprint, solve_fn=solve_fn, world=world,
     ).run()
