@@ -291,10 +291,12 @@ def bench(as_json: bool, max_states: int | None, out: str | None, only: tuple[st
 @click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VALUE",
               help="Override a scenario key in every episode (repeatable), as for `riskltl run`.")
 @click.option("--out", type=click.Path(file_okay=False), default="out/evaluate", show_default=True)
+@click.option("--append", is_flag=True,
+              help="Keep the episodes already in OUT/records.jsonl and report them together with the new ones.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, jobs: int,
              planners: tuple[str, ...], classic_p_max: float, render_seed: int | None, overrides: tuple[str, ...],
-             out: str, no_progress: bool) -> None:
+             out: str, append: bool, no_progress: bool) -> None:
     """Run SCENARIOS for many seeds and planners; rates and means with 95% confidence intervals.
 
     SCENARIOS are bundled names (riskltl/data: highway_turn, highway_pedestrian,
@@ -352,10 +354,22 @@ def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, 
                     opts.append(("render", True))
                 tasks.append(EpisodeTask(name, sim, planner, seed, out_dir=os.path.join(out, "episodes")
                                          if render_seed == seed else None, options=tuple(opts)))
-    res = _evaluate(tasks, run_episode, out, jobs=jobs, progress=not no_progress,
-                    title=f"riskltl evaluate ({sim}): {', '.join(scenarios)}")
-    click.echo(f"{len(res.records)} episodes, {res.n_error} errors; report: {res.paths.get('report')}")
-    for g in res.summary["groups"]:
+    from .evaluation import load_records, summarise, write_report
+
+    earlier: list[dict] = []
+    if append and os.path.exists(os.path.join(out, "records.jsonl")):
+        earlier = load_records(os.path.join(out, "records.jsonl"))
+    title = f"riskltl evaluate ({sim}): {', '.join(scenarios)}"
+    res = _evaluate(tasks, run_episode, out, jobs=jobs, progress=not no_progress, title=title)
+    summary = res.summary
+    if earlier:
+        records = earlier + list(res.records)
+        summary = summarise(records)
+        res.paths.update(write_report(summary, records, out, title="riskltl evaluate: " + ", ".join(
+            dict.fromkeys(str(r["scenario"]) for r in records))))
+    click.echo(f"{len(res.records)} episodes, {res.n_error} errors"
+               f"{f' (+{len(earlier)} kept)' if earlier else ''}; report: {res.paths.get('report')}")
+    for g in summary["groups"]:
         sr, cr = g["success"], g["collision"]
 
         def pct(r: dict) -> str:

@@ -127,13 +127,15 @@ def _record(task: Any, res: Any, users: Any, wall_s: float) -> dict[str, Any]:
 
 def _save_frames(frames: list[np.ndarray], out: Path, every_s: float) -> dict[str, str]:
     """A strip of six frames (PNG) and an animated GIF of the whole episode."""
-    from PIL import Image
+    from PIL import Image, ImageDraw
 
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, str] = {}
     if not frames:
         return paths
     ims = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
+    for i, im in enumerate(ims):  # the time of each frame, top left
+        ImageDraw.Draw(im).text((6, 4), f"t = {i * every_s:.1f} s", fill=(255, 255, 255))
     ims[0].save(out / "episode.gif", save_all=True, append_images=ims[1:], duration=int(every_s * 1000), loop=0)
     paths["gif"] = str(out / "episode.gif")
     idx = np.linspace(0, len(ims) - 1, min(6, len(ims))).round().astype(int)
