@@ -1020,13 +1020,20 @@ def solve_reachability(product: Product, p_max: float, initial: int | None = Non
     )
 
 
-def classic_solve_fn(p_max: float = 0.05) -> Callable[..., ReachabilityResult]:
+def classic_solve_fn(p_max: float = 0.05, replan: bool = False) -> Callable[..., ReachabilityResult]:
     """A ``solve_fn`` for the closed loop that plans with :func:`solve_reachability`.
 
     Parameters
     ----------
     p_max
         Bound on the violation probability (default 0.05).
+    replan
+        False (default): plan once per product and execute that stationary policy, as a
+        constrained MDP policy is meant to be executed; the loop's later calls with the same
+        product return the same result (its ``value``/``risk`` are those from the state it was
+        solved from), and a new product (a rebuild) is planned anew. True: re-solve from every
+        new state, as the risk-aware planner does (exact, but its LPs take seconds on the
+        scenario products).
 
     Returns
     -------
@@ -1039,13 +1046,28 @@ def classic_solve_fn(p_max: float = 0.05) -> Callable[..., ReachabilityResult]:
     >>> import numpy as np
     >>> from riskltl.model import MDP
     >>> prod = Product.explicit(MDP.from_tensor(np.eye(2)[:, None, :][[1, 1]]), goal=[1], cost=[0, 0])
-    >>> classic_solve_fn(0.1)(prod, initial=0, gamma=0.8, r_s=1.0, method="highs").value
+    >>> f = classic_solve_fn(0.1)
+    >>> f(prod, initial=0, gamma=0.8, r_s=1.0, method="highs").value
     1.0
+    >>> f(prod, initial=1) is f(prod, initial=0)   # planned once for this product
+    True
     """
     p = _check_p_max(p_max, "classic_solve_fn")
+    if not isinstance(replan, bool):
+        raise ModelError(f"classic_solve_fn: replan must be True or False, got {replan!r}")
+    cache: dict[str, Any] = {}
 
     def solve_fn(product: Product, initial: int | None = None, **ignored: Any) -> ReachabilityResult:
-        return solve_reachability(product, p, initial=initial)
+        if not replan:
+            ref = cache.get("product")
+            if ref is not None and ref() is product:
+                return cache["result"]
+        res = solve_reachability(product, p, initial=initial)
+        if not replan:
+            import weakref
+
+            cache["product"], cache["result"] = weakref.ref(product), res
+        return res
 
     solve_fn.__name__ = f"classic_reachability_p{p:g}"
     return solve_fn
