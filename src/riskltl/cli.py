@@ -367,6 +367,25 @@ def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, 
         summary = summarise(records)
         res.paths.update(write_report(summary, records, out, title="riskltl evaluate: " + ", ".join(
             dict.fromkeys(str(r["scenario"]) for r in records))))
+    if render_seed is not None:  # one picture per scenario: how the planners drove that seed
+        from pathlib import Path
+
+        from .episode import compare_plot
+
+        lines = ["", f"## How the planners drove seed {render_seed}", ""]
+        for name in dict.fromkeys(str(r["scenario"]) for r in (earlier + list(res.records))):
+            stem = Path(name).stem
+            fig_path = Path(out) / f"fig_compare_{stem}.png"
+            if compare_plot(Path(out) / "episodes", name, render_seed, sim=sim, path=fig_path) is not None:
+                lines += [f"![{stem}]({fig_path.name})", ""]
+                for planner in ("riskltl", "classic", "idm"):
+                    strip = Path(out) / "episodes" / f"{stem}_{sim}_{planner}_seed{render_seed}" / "frames.png"
+                    if strip.exists():
+                        lines += [f"{planner}: ![{stem} {planner}]({strip.relative_to(out)})", ""]
+        report = res.paths.get("report")
+        if report is not None and len(lines) > 3:
+            with open(report, "a", encoding="utf-8") as fh:
+                fh.write("\n".join(lines))
     click.echo(f"{len(res.records)} episodes, {res.n_error} errors"
                f"{f' (+{len(earlier)} kept)' if earlier else ''}; report: {res.paths.get('report')}")
     for g in summary["groups"]:

@@ -52,7 +52,7 @@ import numpy as np
 
 from .errors import ScenarioError
 
-__all__ = ["run_episode", "resolve_scenario", "PLANNERS", "SIMULATORS"]
+__all__ = ["run_episode", "resolve_scenario", "compare_plot", "PLANNERS", "SIMULATORS"]
 
 PLANNERS = ("riskltl", "classic", "idm")
 SIMULATORS = ("builtin", "highway")
@@ -205,3 +205,60 @@ def run_episode(task: Any) -> dict[str, Any]:
                 res.plot(out / "plot.png")
                 rec["frames"] = {"plot": str(out / "plot.png")}
     return rec
+
+
+_PLANNER_STYLE = {"riskltl": ("tab:blue", "-"), "classic": ("tab:orange", "--"), "idm": ("tab:green", ":")}
+
+
+def compare_plot(episodes_dir: str | os.PathLike[str], scenario: str, seed: int, sim: str = "highway",
+                 path: str | os.PathLike[str] | None = None) -> Any:
+    """How the planners drove one seed of ``scenario``: distance along the route [m] and speed
+    [m/s] over time, rule violations and collisions marked (from the episodes' ``trace.csv``
+    written by ``riskltl evaluate --render-seed``).
+
+    Returns the matplotlib figure (saved to ``path`` if given), or None if no episode is found.
+    """
+    import csv
+
+    from matplotlib.figure import Figure
+
+    stem = Path(scenario).stem
+    runs = {}
+    for planner in PLANNERS:
+        f = Path(episodes_dir) / f"{stem}_{sim}_{planner}_seed{int(seed)}" / "trace.csv"
+        if f.exists():
+            with open(f, newline="") as fh:
+                runs[planner] = list(csv.DictReader(fh))
+    if not runs:
+        return None
+    fig = Figure(figsize=(9.0, 4.8))
+    ax_d, ax_v = fig.subplots(2, 1, sharex=True)
+    for planner, rows in runs.items():
+        colour, ls = _PLANNER_STYLE.get(planner, ("k", "-"))
+        t = np.array([float(r["time_s"]) for r in rows])
+        x = np.array([float(r["px_m"] or "nan") for r in rows])
+        y = np.array([float(r["py_m"] or "nan") for r in rows])
+        d = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+        v = np.array([float(r["v_mps"]) for r in rows])
+        viol = np.array([any(r[k] == "1" for k in r if k.startswith("viol_rule")) for r in rows])
+        hit = np.array([r["collision"] == "1" for r in rows])
+        ax_d.plot(t, d, color=colour, ls=ls, label=planner)
+        ax_d.plot(t[viol], d[viol], ".", color="tab:red", ms=3)
+        if hit.any():
+            k = int(np.argmax(hit))
+            ax_d.plot(t[k], d[k], "x", color="k", ms=10, mew=2)
+        goal = [float(r["time_s"]) for r in rows if r["goal"] == "1"]
+        if goal:
+            ax_d.axvline(goal[0], color=colour, lw=0.8, alpha=0.6)
+        ax_v.plot(t, v, color=colour, ls=ls)
+    ax_d.plot([], [], ".", color="tab:red", label="a rule violated")
+    ax_d.plot([], [], "x", color="k", label="collision")
+    ax_d.set_ylabel("distance driven [m]")
+    ax_v.set_ylabel("speed [m/s]")
+    ax_v.set_xlabel("time [s] (vertical lines: goal reached)")
+    ax_d.legend(loc="upper left", fontsize=8)
+    ax_d.set_title(f"{stem}, seed {int(seed)} ({sim})")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig

@@ -84,7 +84,9 @@ _ACCEL_RANGE = 5.0
 _STEER_RANGE = math.pi / 4
 _FREQ_HZ = 10
 #: Seconds after which a crashed vehicle of highway-env's own traffic is removed.
-WRECK_S = 2.0
+WRECK_S = 0.5
+#: Margin [m] added to the braking distance of the emergency brake (:meth:`HighwayWorld._aeb`).
+AEB_MARGIN_M = 1.5
 
 
 def mirror(p: Sequence[float]) -> tuple[float, float]:
@@ -314,7 +316,7 @@ class HighwayWorld:
     """
 
     def __init__(self, built: "BuiltScenario", ego_driver: str = "planner", render: bool = False,
-                 frame_every: int = 5) -> None:
+                 frame_every: int = 5, aeb: bool = True) -> None:
         hw = built.spec.highway
         if hw is None:
             raise ScenarioError(f"scenario {built.spec.name!r} has no [highway] table: it cannot run in highway-env")
@@ -334,6 +336,9 @@ class HighwayWorld:
         self.drives_itself = ego_driver == "idm"
         self.ego_driver = ego_driver
         self.render, self.frame_every = bool(render), max(1, int(frame_every))
+        self.aeb = bool(aeb)
+        self._braked = False
+        self._aeb_steps = 0
         self.frames: list[np.ndarray] = []
         self.users: list[Any] = []
         self.light: TrafficLight | None = None
@@ -603,6 +608,7 @@ class HighwayWorld:
         self._k, self._mapped_step, self._steer = 0, -1, 0.0
         self._min_gap, self._crash_with, self._step_ms = {}, None, []
         self._wreck_since, self._wrecks_cleared = {}, 0
+        self._aeb_steps, self._braked = 0, False
         self._crash_detail: dict[str, Any] | None = None
         self.frames = []
         if self.light is not None:
@@ -611,9 +617,41 @@ class HighwayWorld:
         self._grab_frame(force=True)
         return self._ego_state()
 
+    def _aeb(self) -> bool:
+        """Automatic emergency braking of our ego: a body (vehicle, pedestrian, obstacle) inside
+        the lane ahead within the braking distance ``v² / (2·4.5) + AEB_MARGIN_M`` of the front
+        bumper (true positions: a perfect sensor). The planner's MPC tracks cell centres and
+        knows no other traffic; this is the ego's last line of defence, counted in the summary."""
+        ego = self.ego
+        th = -float(ego.heading)
+        c = np.array(mirror(ego.position))
+        fwd, left = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+        v = max(0.0, float(ego.speed))
+        reach = HW_LENGTH_M / 2 + v * v / (2 * 4.5) + AEB_MARGIN_M
+        half_w = HW_WIDTH_M / 2 + 0.3
+        bodies = [(o.position, o.heading, o.LENGTH, o.WIDTH) for o in self._others()]
+        if self.walker is not None:
+            w = self.walker
+            bodies.append((w.position, w.heading, w.LENGTH, w.WIDTH))
+        bodies += [(o.position, o.heading, o.LENGTH, o.WIDTH) for o in self.road.objects
+                   if getattr(o, "collidable", True)]
+        for pos, hd, length, width in bodies:
+            pts = _body(np.array(mirror(pos)), -float(hd), length, width) - c
+            a, b = pts @ fwd, pts @ left
+            if np.any((a > HW_LENGTH_M / 2 - 0.5) & (a < reach) & (np.abs(b) < half_w)):
+                return True
+        return False
+
     def step(self, u: np.ndarray) -> np.ndarray:
-        """Send ``u = [φ, a]`` (ignored by the IDM ego) for one step of 0.1 s; return our ego state."""
+        """Send ``u = [φ, a]`` (ignored by the IDM ego) for one step of 0.1 s; return our ego state.
+
+        With ``aeb`` (default) an obstacle in the lane ahead within braking distance overrides
+        the acceleration with full braking (:meth:`_aeb`)."""
         phi, acc = float(u[0]), float(u[1])
+        self._braked = False
+        if self.aeb and not self.drives_itself and float(self.ego.speed) > 0.05 and self._aeb():
+            acc, self._braked = -_ACCEL_RANGE, True
+            self._aeb_steps += 1
         self._steer = 0.0 if self.drives_itself else phi
         action = np.array([np.clip(acc / _ACCEL_RANGE, -1, 1), np.clip(-phi / _STEER_RANGE, -1, 1)], dtype=np.float32)
         self._walk(1.0 / _FREQ_HZ)
@@ -709,7 +747,7 @@ class HighwayWorld:
         return {"sim_collision": int(crashed), "sim_crash_with": self._crash_with or "",
                 "sim_gap_vehicles_m": gaps["vehicles"], "sim_gap_pedestrian_m": gaps["pedestrian"],
                 "sim_gap_obstacles_m": gaps["obstacles"], "sim_vehicles": len(self._others()),
-                "sim_light": "" if self.light is None else self.light.phase()}
+                "sim_light": "" if self.light is None else self.light.phase(), "sim_aeb": int(self._braked)}
 
     def summary(self) -> dict[str, Any]:
         """Episode facts: world, seed, crash, smallest gaps [m], highway-env step time [ms]."""
@@ -717,6 +755,7 @@ class HighwayWorld:
                 "crashed": self._crash_with is not None, "crash_with": self._crash_with,
                 "min_gap_m": {k: (None if not math.isfinite(v) else v) for k, v in self._min_gap.items()},
                 "wrecks_cleared": self._wrecks_cleared, "crash_detail": getattr(self, "_crash_detail", None),
+                "aeb_steps": self._aeb_steps,
                 "step_ms_median": float(np.median(self._step_ms)) if self._step_ms else None}
 
     def close(self) -> None:
