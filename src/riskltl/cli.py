@@ -357,8 +357,12 @@ def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, 
     from .evaluation import load_records, summarise, write_report
 
     earlier: list[dict] = []
+    kept = os.path.join(out, "records.kept.jsonl")
     if append and os.path.exists(os.path.join(out, "records.jsonl")):
         earlier = load_records(os.path.join(out, "records.jsonl"))
+        import shutil
+
+        shutil.copyfile(os.path.join(out, "records.jsonl"), kept)  # safe while the new run rewrites the file
     title = f"riskltl evaluate ({sim}): {', '.join(scenarios)}"
     res = _evaluate(tasks, run_episode, out, jobs=jobs, progress=not no_progress, title=title)
     summary = res.summary
@@ -367,6 +371,7 @@ def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, 
         summary = summarise(records)
         res.paths.update(write_report(summary, records, out, title="riskltl evaluate: " + ", ".join(
             dict.fromkeys(str(r["scenario"]) for r in records))))
+        os.remove(kept)
     if render_seed is not None:  # one picture per scenario: how the planners drove that seed
         from pathlib import Path
 
