@@ -648,3 +648,25 @@ def test_expected_steps_match_an_independent_evaluation(seed, n, A):
         act = res.policy.toarray().argmax(axis=1)
         assert res.expected_steps == pytest.approx(det_steps(T, act, res.good, res.bad, mec, 0), abs=1e-8)
     assert np.isfinite(res.expected_steps) and res.expected_steps >= 0
+
+
+def test_classic_solve_fn_plans_once_per_identical_product():
+    from riskltl.model import MDP
+    from riskltl.product import Rule, build_product
+    from riskltl.reachability import classic_solve_fn
+
+    line = np.zeros((3, 2, 3))
+    for s in range(3):
+        line[s, 0, s] = 1.0
+        line[s, 1, min(s + 1, 2)] = 1.0
+    ego = MDP.from_tensor(line, labels=[[], ["o"], ["t"]])
+    p1 = build_product(ego, "F t", [Rule("G !o", severity=2.0)])
+    p2 = build_product(ego, "F t", [Rule("G !o", severity=2.0)])  # another object, the same arrays
+    p3 = build_product(ego, "F t", [Rule("G !o", severity=3.0)])
+    f = classic_solve_fn(1.0)
+    r1 = f(p1, initial=0)
+    assert f(p1, initial=2) is r1  # the loop's later calls: the plan is executed, not re-solved
+    assert f(p2, initial=0) is r1  # an identical product (the next episode): the same plan
+    assert f(p3, initial=0) is not r1  # another rule: planned anew
+    g = classic_solve_fn(1.0, replan=True)
+    assert g(p1, initial=0) is not g(p1, initial=0)

@@ -1020,6 +1020,23 @@ def solve_reachability(product: Product, p_max: float, initial: int | None = Non
     )
 
 
+#: Plans of :func:`classic_solve_fn` by product fingerprint (this process only).
+_PLANS: dict[tuple[Any, ...], ReachabilityResult] = {}
+
+
+def _fingerprint(product: Product) -> tuple[Any, ...]:
+    """A hash of everything a plan depends on: sizes, transitions, goal and rule costs."""
+    import hashlib
+
+    T = product.transitions
+    h = hashlib.blake2b(digest_size=16)
+    for arr in (T.indptr, T.indices, T.data, np.asarray(product.goal), np.asarray(product.rule_cost),
+                np.asarray(product.available)):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(repr([(getattr(r, "severity", None)) for r in getattr(product, "rules", ())]).encode())
+    return (product.num_states, product.num_actions, T.nnz, h.hexdigest())
+
+
 def classic_solve_fn(p_max: float = 0.05, replan: bool = False) -> Callable[..., ReachabilityResult]:
     """A ``solve_fn`` for the closed loop that plans with :func:`solve_reachability`.
 
@@ -1031,7 +1048,9 @@ def classic_solve_fn(p_max: float = 0.05, replan: bool = False) -> Callable[...,
         False (default): plan once per product and execute that stationary policy, as a
         constrained MDP policy is meant to be executed; the loop's later calls with the same
         product return the same result (its ``value``/``risk`` are those from the state it was
-        solved from), and a new product (a rebuild) is planned anew. True: re-solve from every
+        solved from), and a new product (a rebuild) is planned anew — or taken from a cache of
+        the plans for identical products in this process (the next episode from the same start
+        builds the same product). True: re-solve from every
         new state, as the risk-aware planner does (exact, but its LPs take seconds on the
         scenario products).
 
@@ -1062,12 +1081,21 @@ def classic_solve_fn(p_max: float = 0.05, replan: bool = False) -> Callable[...,
             ref = cache.get("product")
             if ref is not None and ref() is product:
                 return cache["result"]
-        res = solve_reachability(product, p, initial=initial)
-        if not replan:
+            # an identical product (same arrays, e.g. the next episode from the same start) in
+            # this process: its plan is the same
+            key = (_fingerprint(product), p, product.initial if initial is None else int(initial))
+            if key in _PLANS:
+                res = _PLANS[key]
+            else:
+                res = solve_reachability(product, p, initial=initial)
+                if len(_PLANS) >= 64:
+                    _PLANS.pop(next(iter(_PLANS)))
+                _PLANS[key] = res
             import weakref
 
             cache["product"], cache["result"] = weakref.ref(product), res
-        return res
+            return res
+        return solve_reachability(product, p, initial=initial)
 
     solve_fn.__name__ = f"classic_reachability_p{p:g}"
     return solve_fn
