@@ -1,6 +1,7 @@
 """riskltl.episode (one seeded episode as an evaluation record) and `riskltl evaluate`."""
 
 import json
+import os
 
 import pytest
 from click.testing import CliRunner
@@ -11,6 +12,14 @@ from riskltl.episode import resolve_scenario, run_episode
 from riskltl.evaluation import EpisodeTask, summarise
 
 SHORT = (("set", ("simulation.duration_s=25",)),)
+
+
+def need_highway():
+    """highway-env, or a skip outside CI (CI installs riskltl[highway]: there it must not skip)."""
+    if os.environ.get("CI"):
+        import highway_env  # noqa: F401
+    else:
+        pytest.importorskip("highway_env")
 
 
 def test_builtin_record_matches_the_run_summary():
@@ -30,7 +39,7 @@ def test_seeds_change_the_builtin_pedestrian():
 
 
 def test_highway_record_has_the_simulators_gaps_and_crash():
-    pytest.importorskip("highway_env")
+    need_highway()
     rec = run_episode(EpisodeTask("highway_construction", "highway", "riskltl", seed=1))
     assert rec["success"] and not rec["collision"] and rec["crash_with"] is None
     assert rec["rules"]["opposite lane"]["violated"] and rec["rules"]["opposite lane"]["violation_s"] > 0
@@ -84,6 +93,6 @@ def test_cli_evaluate_refuses_bad_arguments(tmp_path):
     assert r.exit_code == 2 and "--seeds must be >= 1, got 0" in r.output
     r = run(cli, ["evaluate", "pedestrian", "--sim", "builtin", "--jobs", "0", "--out", str(tmp_path)])
     assert r.exit_code == 2 and "--jobs must be >= 1, got 0" in r.output
-    pytest.importorskip("highway_env")
+    need_highway()
     r = run(cli, ["evaluate", "pedestrian", "--sim", "highway", "--out", str(tmp_path)])
     assert r.exit_code == 2 and "has no [highway] table" in r.output and "highway_pedestrian" in r.output

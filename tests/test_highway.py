@@ -6,11 +6,15 @@ walker, and short closed-loop episodes in all three worlds.
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
 
-pytest.importorskip("highway_env")
+if os.environ.get("CI"):  # CI installs riskltl[highway]: there a missing extra must fail, not skip
+    import highway_env  # noqa: F401
+else:
+    pytest.importorskip("highway_env")
 
 from riskltl.bicycle import Bicycle, BicycleParams  # noqa: E402
 from riskltl.errors import ScenarioError  # noqa: E402

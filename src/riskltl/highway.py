@@ -143,9 +143,10 @@ def _path_entry_m(user: OncomingVehicle, boxes: Sequence[Sequence[float]]) -> fl
 
 
 def _body(centre: np.ndarray, heading: float, length: float, width: float) -> np.ndarray:
-    c, s = math.cos(heading), math.sin(heading)
-    dx, dy = np.array([c, s]) * length / 2, np.array([-s, c]) * width / 2
-    return np.array([centre + dx + dy, centre - dx + dy, centre - dx - dy, centre + dx - dy])
+    """Corners of a ``length × width`` body centred at ``centre`` (our frame)."""
+    from .simulation import _rectangle
+
+    return _rectangle(float(centre[0]), float(centre[1]), heading, length / 2, length / 2, width)
 
 
 # --------------------------------------------------------------- road users
