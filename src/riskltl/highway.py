@@ -89,7 +89,7 @@ WRECK_S = 0.5
 AEB_MARGIN_M = 1.5
 
 
-def mirror(p: Sequence[float]) -> tuple[float, float]:
+def mirror(p: Sequence[float] | np.ndarray) -> tuple[float, float]:
     """Our frame ↔ highway-env's frame (its own inverse): ``(x, y) ↦ (x, -y)``."""
     return (float(p[0]), -float(p[1]))
 
@@ -346,7 +346,7 @@ class HighwayWorld:
         self._vehicle_users: list[HighwayVehicle] = []
         for u in built.users:
             if isinstance(u, Pedestrian):
-                p = HighwayPedestrian(u.name, u.path.points, speed_mps=u.speed_mps, delay_range_s=u.delay_range_s,
+                p = HighwayPedestrian(u.name, u.path.points.tolist(), speed_mps=u.speed_mps, delay_range_s=u.delay_range_s,
                                       step_s=u.step_s, n_positions=u.n_positions, p_start=u.p_start,
                                       p_forward=u.p_forward, label=u.label)
                 p.world = self
@@ -363,7 +363,7 @@ class HighwayWorld:
                     if len(r) != 4 or not (r[0] < r[1] and r[2] < r[3]):
                         raise ScenarioError(f"[highway] conflict_zones.{u.name}.{i}: expected [x_lo, x_hi, y_lo, "
                                             f"y_hi] with lo < hi, got {r!r}")
-                v = HighwayVehicle(u.name, u.path.points, speed_mps=u.speed_mps, speed_std_mps=u.speed_std_mps,
+                v = HighwayVehicle(u.name, u.path.points.tolist(), speed_mps=u.speed_mps, speed_std_mps=u.speed_std_mps,
                                    step_s=u.step_s, n_positions=u.n_positions, p_forward=u.p_forward, label=u.label,
                                    p_arrive=u.p_arrive)
                 v.world = self
@@ -733,9 +733,9 @@ class HighwayWorld:
             g = _polygon_gap(e_poly, _body(np.array(mirror(o.position)), -float(o.heading), o.LENGTH, o.WIDTH))
             gaps["obstacles"] = g if gaps["obstacles"] is None else min(gaps["obstacles"], g)
             nearest = min(nearest, (g, "obstacle"))
-        for k, g in gaps.items():
-            if g is not None:
-                self._min_gap[k] = min(self._min_gap.get(k, math.inf), g)
+        for k, gap in gaps.items():
+            if gap is not None:
+                self._min_gap[k] = min(self._min_gap.get(k, math.inf), gap)
         crashed = bool(ego.crashed)
         if crashed and self._crash_with is None:
             self._crash_with = nearest[1] or "unknown"
