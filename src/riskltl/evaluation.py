@@ -874,13 +874,8 @@ def _rule_rate(rule: str) -> Callable[[dict[str, Any]], dict[str, Any] | None]:
     return get
 
 
-def plot_rates(summary: dict[str, Any]) -> Any:
-    """Grouped bars of success, collision and rule-violation rates with their intervals.
-
-    One panel per scenario; within it a group of bars per rate, one bar per planner, error
-    bars from the confidence intervals. Returns a matplotlib ``Figure`` (not attached to
-    pyplot: save it with ``fig.savefig``).
-    """
+def _scenario_panels(summary: dict[str, Any]) -> tuple[Any, Any, dict[str, list[dict[str, Any]]]]:
+    """A figure with one panel per scenario (or a "no episodes" note), its axes and the groups."""
     from matplotlib.figure import Figure
 
     scen = _by_scenario(summary)
@@ -889,8 +884,20 @@ def plot_rates(summary: dict[str, Any]) -> Any:
         ax = fig.add_subplot(1, 1, 1)
         ax.text(0.5, 0.5, "no episodes", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
+        return fig, None, scen
+    return fig, fig.subplots(len(scen), 1, squeeze=False)[:, 0], scen
+
+
+def plot_rates(summary: dict[str, Any]) -> Any:
+    """Grouped bars of success, collision and rule-violation rates with their intervals.
+
+    One panel per scenario; within it a group of bars per rate, one bar per planner, error
+    bars from the confidence intervals. Returns a matplotlib ``Figure`` (not attached to
+    pyplot: save it with ``fig.savefig``).
+    """
+    fig, axes, scen = _scenario_panels(summary)
+    if not scen:
         return fig
-    axes = fig.subplots(len(scen), 1, squeeze=False)[:, 0]
     for ax, (scenario, groups) in zip(axes, scen.items()):
         rules = _ordered_union(g["rules"] for g in groups)
         metrics: list[tuple[str, Callable[[dict[str, Any]], dict[str, Any] | None]]] = [
@@ -927,16 +934,9 @@ def plot_gaps(summary: dict[str, Any], records: Sequence[dict[str, Any]]) -> Any
 
     Returns a matplotlib ``Figure`` (not attached to pyplot).
     """
-    from matplotlib.figure import Figure
-
-    scen = _by_scenario(summary)
-    fig = Figure(figsize=(9.0, 3.2 * max(1, len(scen))), layout="constrained")
+    fig, axes, scen = _scenario_panels(summary)
     if not scen:
-        ax = fig.add_subplot(1, 1, 1)
-        ax.text(0.5, 0.5, "no episodes", ha="center", va="center", transform=ax.transAxes)
-        ax.set_axis_off()
         return fig
-    axes = fig.subplots(len(scen), 1, squeeze=False)[:, 0]
     rng = np.random.default_rng(0)  # jitter only
     for ax, (scenario, groups) in zip(axes, scen.items()):
         users = [u for u in _ordered_union(g["min_gap_m"] for g in groups)

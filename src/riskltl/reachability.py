@@ -199,17 +199,15 @@ class ReachabilityResult:
         n = self.policy.shape[0]
         if isinstance(z, bool) or not isinstance(z, (int, np.integer)) or not 0 <= int(z) < n:
             raise ModelError(f"ReachabilityResult: state must be an index in [0, {n - 1}], got {z!r}")
-        row = self.policy[[int(z)]]
-        return {int(a): float(p) for a, p in zip(row.indices, row.data) if p > 0}
+        from .synthesis import policy_distribution
+
+        return policy_distribution(self.policy, z)
 
     def action(self, z: int, rng: np.random.Generator | None = None) -> int:
         """An action at ``z``: sampled from ``π(z, ·)`` with ``rng``, else the most likely."""
-        dist = self.action_distribution(z)
-        acts = np.array(list(dist), dtype=int)
-        probs = np.array(list(dist.values()))
-        if rng is None:
-            return int(acts[np.argmax(probs)])
-        return int(rng.choice(acts, p=probs / probs.sum()))
+        from .synthesis import policy_action
+
+        return policy_action(self.action_distribution(z), rng)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict; ``policy`` lists ``[z, a, p]`` for reached non-absorbing states."""

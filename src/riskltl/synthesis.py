@@ -78,6 +78,21 @@ def _new_highs() -> Any:
     return h
 
 
+def policy_distribution(policy: sp.csr_array, z: int) -> dict[int, float]:
+    """``{a: π(z, a)}`` of a ``(N, A)`` policy matrix at state ``z`` (positive entries only)."""
+    row = policy[[int(z)]]
+    return {int(a): float(p) for a, p in zip(row.indices, row.data) if p > 0}
+
+
+def policy_action(dist: dict[int, float], rng: np.random.Generator | None = None) -> int:
+    """An action of ``dist``: sampled with ``rng``, else the most likely."""
+    acts = np.array(list(dist), dtype=int)
+    probs = np.array(list(dist.values()))
+    if rng is None:
+        return int(acts[np.argmax(probs)])
+    return int(rng.choice(acts, p=probs / probs.sum()))
+
+
 @dataclass(eq=False)
 class SynthesisResult:
     """Outcome of one synthesis.
@@ -131,17 +146,11 @@ class SynthesisResult:
 
     def action_distribution(self, z: int) -> dict[int, float]:
         """``{a: π(z, a)}`` at product state ``z`` (positive entries only)."""
-        row = self.policy[[z]]
-        return {int(a): float(p) for a, p in zip(row.indices, row.data) if p > 0}
+        return policy_distribution(self.policy, z)
 
     def action(self, z: int, rng: np.random.Generator | None = None) -> int:
         """An action at ``z``: sampled from ``π(z, ·)`` with ``rng``, else the most likely."""
-        dist = self.action_distribution(z)
-        acts = np.array(list(dist), dtype=int)
-        probs = np.array(list(dist.values()))
-        if rng is None:
-            return int(acts[np.argmax(probs)])
-        return int(rng.choice(acts, p=probs / probs.sum()))
+        return policy_action(self.action_distribution(z), rng)
 
     def to_json(self) -> dict[str, Any]:
         """The CLI's JSON form (see ``docs/cli.md``)."""
