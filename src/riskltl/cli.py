@@ -101,8 +101,18 @@ def dfa(formula: str, kind: str | None, as_json: bool, draw: str | None) -> None
         return
     click.echo(f"{d.kind} DFA of {d.formula}: {d.num_states} states over atoms {list(d.aps)}")
     click.echo(f"initial: {d.initial}   final ({'accepting' if d.kind == 'cosafe' else 'violating'}): {sorted(d.final)}")
-    for q in range(d.num_states):
-        click.echo(f"  {q}: " + " ".join(str(int(x)) for x in d.delta[q]))
+    if len(d.aps) <= 4:  # the successor on each letter 0 .. 2^atoms - 1
+        for q in range(d.num_states):
+            click.echo(f"  {q}: " + " ".join(str(int(x)) for x in d.delta[q]))
+    else:  # the guard of each edge, "target [guard]", until 10 000 edges are listed
+        listed = 0
+        for q in range(d.num_states):
+            if listed >= 10_000:
+                click.echo(f"  ... {d.num_states - q} more states (--json lists them all)")
+                break
+            edges = d.edge_guards([q])
+            listed += len(edges)
+            click.echo(f"  {q}: " + "; ".join(f"{r} [{g}]" for (_, r), g in edges.items()))
     if draw:
         click.echo(f"drawn to {draw}")
 

@@ -90,9 +90,14 @@ def test_the_reported_100kb_chain():
     assert fragment_offender(f, "cosafe") is None and fragment_offender(f, "safety") is None
     assert is_cosafe(f) and is_safety(f)
     assert is_cosafe(nnf(f)) and is_cosafe(simplify(f))
-    # 20 atoms: refused at once, before the 2^20 letters are enumerated
-    _refused_quickly(f"at most {MAX_ATOMS} atoms", translate, WIDE_100KB)
-    _refused_quickly(f"at most {MAX_ATOMS} atoms", translate, f)
+    # 20 atoms: translated symbolically (3 states; guards over 20 atoms, no 2^20 letters)
+    d, dt = _elapsed(translate, WIDE_100KB)
+    assert d.num_states == 3 and len(d.aps) == 20 and dt < 10
+    assert d.step(d.initial, (1 << 20) - 1) in d.final and d.step(d.initial, (1 << 20) - 2) not in d.final
+    # the same chain over 30 atoms: refused at once
+    wide30 = " & ".join(f"a{i % 30}" for i in range(20000))
+    _refused_quickly(f"at most {MAX_ATOMS} atoms", translate, wide30)
+    _refused_quickly(f"at most {MAX_ATOMS} atoms", translate, parse(wide30))
     # the same chain over fewer atoms translates
     ten = " & ".join(f"a{i % 10}" for i in range(20000))
     d, dt = _elapsed(translate, ten)
@@ -214,7 +219,7 @@ def test_right_associative_chains_are_not_nesting():
     [
         "G(" + " | ".join(f"a{i}" for i in range(25)) + ")",
         " & ".join(f"a{i}" for i in range(30)),
-        " & ".join(f"F a{i}" for i in range(1, 17)),
+        " & ".join(f"F a{i}" for i in range(1, 26)),
     ],
 )
 def test_too_many_atoms_is_refused_at_once(text):
@@ -223,16 +228,49 @@ def test_too_many_atoms_is_refused_at_once(text):
 
 
 def test_atom_limit_boundary():
-    text = " & ".join(f"F a{i}" for i in range(1, MAX_ATOMS + 1))
+    """At the atom limit, formulas whose guards stay small translate; one atom more is refused."""
+    n = MAX_ATOMS
+    for text, states in [("G(" + " | ".join(f"a{i}" for i in range(n)) + ")", 2),
+                         ("F(" + " & ".join(f"a{i}" for i in range(n)) + ")", 2),
+                         (" & ".join(f"(a{i} U a{i + 1})" for i in range(0, n, 2)), None)]:
+        d, dt = _elapsed(translate, text)
+        assert len(d.aps) == n and dt < 10
+        assert states is None or d.num_states == states
+        _refused_quickly("at most", translate, text.replace("a0", f"a{n}") + " & a0", limit_s=1.0)
+
+
+def test_twelve_eventualities_translate_fast():
+    """Issue 16: ``F a1 & ... & F a12`` (4096 states, 3^12 guard cubes) in about a second."""
+    text = " & ".join(f"F a{i}" for i in range(1, 13))
     d, dt = _elapsed(translate, text)
-    assert d.num_states == 2**MAX_ATOMS and dt < 10
-    _refused_quickly("at most", translate, text + f" & F a{MAX_ATOMS + 1}", limit_s=1.0)
+    assert d.num_states == 4096 and dt < 5
+    # state reached after reading {a_i : i in S} is final iff S holds all twelve atoms
+    rng = __import__("random").Random(3)
+    for _ in range(50):
+        word = [{f"a{rng.randint(1, 12)}"} for _ in range(rng.randint(1, 40))]
+        seen = set().union(*word)
+        assert d.is_final(d.run(word)[-1]) == (len(seen) == 12)
 
 
 def test_transition_limit():
-    text = " & ".join(f"G(a{i} -> X a{(i + 1) % 12})" for i in range(12))
+    """Guard cubes are capped: ``F a1 & ... & F a14`` needs 3^14 > 2^21 of them."""
+    text = " & ".join(f"F a{i}" for i in range(1, 15))
     err = _refused_quickly("transitions", translate, text, limit_s=10)
-    assert "4,096 letters per state over 12 atoms" in err.reason
+    assert "more than 2,097,152 transitions (guard cubes, over 14 atoms)" in err.reason
+
+
+def test_guard_limits():
+    """A residual with too many successors is refused while its guards are combined."""
+    text = " & ".join(f"F a{i}" for i in range(1, MAX_ATOMS + 1))
+    err = _refused_quickly("residuals", translate, text, limit_s=10)
+    assert "use fewer atoms per rule" in err.reason
+
+
+def test_guard_node_limit(monkeypatch):
+    monkeypatch.setattr(automaton, "MAX_GUARD_NODES", 100)
+    err = _refused_quickly("more than 100 decision-diagram nodes", translate,
+                           " & ".join(f"F a{i}" for i in range(1, 9)))
+    assert "split the rule" in err.reason
 
 
 def test_progression_step_limit():
@@ -249,7 +287,8 @@ def test_limits_are_module_constants(monkeypatch):
 
 
 def test_cli_refuses_huge_formulas_with_one_line():
-    for text in (WIDE_100KB, " & ".join(f"a{i}" for i in range(30))):
+    for text in (WIDE_100KB.replace("a1 ", "a29 & a28 & a27 & a26 & a25 & a24 & a23 & a22 & a21 & a20 & a1 ", 1),
+                 " & ".join(f"a{i}" for i in range(30))):
         t0 = time.perf_counter()
         r = CliRunner().invoke(cli, ["dfa", text])
         assert time.perf_counter() - t0 < 5

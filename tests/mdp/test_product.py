@@ -21,6 +21,35 @@ def world_instance(rng):
     return compose(ego, *chains)
 
 
+def _assert_matches_reference(prod, world, sev, semantics, fields):
+    """``prod`` has the states, costs, goal set and transitions of :func:`reference_product`."""
+    z0, info, trans = reference_product(world, prod.goal_dfa, prod.rule_dfas, sev, semantics, fields)
+    assert prod.num_states == len(info)
+    # map reference keys to product indices through world state + automaton states
+    index = {}
+    for z in range(prod.num_states):
+        sbar = tuple(int(x) for x in world.components(prod.world_state[z]))
+        qg, qr = prod.automaton_states(z)
+        viol = prod.violations(z)
+        if semantics == "per-step":
+            qr = tuple((q, int(v)) for q, v in zip(qr, viol))
+        index[(sbar, (qg, qr))] = z
+    assert set(index) == set(info)
+    assert index[z0] == prod.initial
+    for key, (c, g) in info.items():
+        z = index[key]
+        assert prod.cost[z] == pytest.approx(c, abs=1e-12)
+        assert bool(prod.goal[z]) == g
+    T = prod.transitions
+    A = world.num_actions
+    assert T.nnz == sum(len(d) for d in trans.values())
+    for (key, a), dist in trans.items():
+        row = T[[index[key] * A + a]]
+        got = {int(j): float(p) for j, p in zip(row.indices, row.data)}
+        assert got == pytest.approx({index[k]: p for k, p in dist.items()}, abs=1e-12)
+    assert np.array_equal(prod.available, np.diff(T.indptr).reshape(-1, A) > 0)
+
+
 @pytest.mark.parametrize("semantics", ["per-step", "absorbing"])
 def test_product_equals_reference(semantics):
     rng = np.random.default_rng(7 if semantics == "per-step" else 8)
@@ -38,31 +67,7 @@ def test_product_equals_reference(semantics):
             fields[0] = rng.uniform(0, 1, size=world.shape)
         rules = [Rule(f, s, field=w) for f, s, w in zip(rules_f, sev, fields)]
         prod = build_product(world, goal, rules, cost=semantics)
-        z0, info, trans = reference_product(world, prod.goal_dfa, prod.rule_dfas, sev, semantics, fields)
-        assert prod.num_states == len(info)
-        # map reference keys to product indices through world state + automaton states
-        index = {}
-        for z in range(prod.num_states):
-            sbar = tuple(int(x) for x in world.components(prod.world_state[z]))
-            qg, qr = prod.automaton_states(z)
-            viol = prod.violations(z)
-            if semantics == "per-step":
-                qr = tuple((q, int(v)) for q, v in zip(qr, viol))
-            index[(sbar, (qg, qr))] = z
-        assert set(index) == set(info)
-        assert index[z0] == prod.initial
-        for key, (c, g) in info.items():
-            z = index[key]
-            assert prod.cost[z] == pytest.approx(c, abs=1e-12)
-            assert bool(prod.goal[z]) == g
-        T = prod.transitions
-        A = world.num_actions
-        assert T.nnz == sum(len(d) for d in trans.values())
-        for (key, a), dist in trans.items():
-            row = T[[index[key] * A + a]]
-            got = {int(j): float(p) for j, p in zip(row.indices, row.data)}
-            assert got == pytest.approx({index[k]: p for k, p in dist.items()}, abs=1e-12)
-        assert np.array_equal(prod.available, np.diff(T.indptr).reshape(-1, A) > 0)
+        _assert_matches_reference(prod, world, sev, semantics, fields)
         checked += 1
     assert checked >= 20
 
@@ -139,3 +144,52 @@ def test_graded_rule_costs_the_largest_grade_that_holds():
         Rule("G !v", {"v": float("inf")})
     with pytest.raises(ModelError, match="needs at least one atom"):
         Rule("G !v", {})
+
+
+def _same_product(p, q) -> bool:
+    T, U = p.transitions, q.transitions
+    return (np.array_equal(p.world_state, q.world_state) and np.array_equal(p.automaton_code, q.automaton_code)
+            and np.array_equal(T.indptr, U.indptr) and np.array_equal(T.indices, U.indices)
+            and np.array_equal(T.data, U.data) and np.array_equal(p.cost, q.cost) and np.array_equal(p.goal, q.goal))
+
+
+@pytest.mark.parametrize("semantics", ["per-step", "absorbing"])
+def test_product_over_many_atoms_reads_guards_only(semantics, monkeypatch):
+    """Goals and rules over up to 20 atoms: the product follows the DFAs' guards (no table over
+    the 2^atoms letters is made), matches the reference, and its three ways of stepping the
+    automata (joint table per label, per-monitor tables, guards per successor) agree."""
+    import riskltl.mdp.product as product_module
+
+    rng = np.random.default_rng(21 if semantics == "per-step" else 22)
+    pool = tuple(f"a{i}" for i in range(1, 7)) + ("t",)
+    for trial in range(6):
+        ego = random_mdp(rng, int(rng.integers(4, 8)), int(rng.integers(2, 4)), pool)
+        chains = [random_chain(rng, 3, ("g", "c"), f"e{i}") for i in range(trial % 2 + 1)]
+        world = compose(ego, *chains)
+        have = set(world.aps)
+        goal = " & ".join(f"F {a}" for a in sorted(have - {"g", "c"})) or "F t"
+        rules_f = ["G(" + " | ".join(f"!{a}" for a in sorted(have)) + ")", "G(c -> X !a1)"]
+        rules_f = [f for f in rules_f if set(translate(f).aps) <= have]
+        sev = [1.5, 2.5][: len(rules_f)]
+        rules = [Rule(f, v) for f, v in zip(rules_f, sev)]
+        prod = build_product(world, goal, rules, cost=semantics)
+        assert prod.goal_dfa._delta is None and all(d._delta is None for d in prod.rule_dfas)
+        for grid, table in ((0, 1 << 24), (0, 0)):
+            monkeypatch.setattr(product_module, "_GRID_LIMIT", grid)
+            monkeypatch.setattr(product_module, "_TABLE_LIMIT", table)
+            assert _same_product(prod, build_product(world, goal, rules, cost=semantics))
+        monkeypatch.undo()
+        _assert_matches_reference(prod, world, sev, semantics, [None] * len(rules))
+    # 20 atoms in one rule: two DFA states, guards of 20 nodes, a product of the world's size
+    labels = [[f"p{i}" for i in range(20) if s == 7 or rng.random() < 0.9] for s in range(12)]
+    T = np.zeros((12, 2, 12))
+    for s in range(12):
+        T[s, 0, s] = 1.0
+        T[s, 1, (s + 1) % 12] = 0.5
+        T[s, 1, (s + 5) % 12] += 0.5
+    ego = MDP.from_tensor(T, labels=labels)
+    rule = Rule("G !(" + " & ".join(f"p{i}" for i in range(20) if i != 19) + ")", 3.0)
+    prod = build_product(ego, "F p11", [rule], cost=semantics)
+    assert len(prod.rule_dfas[0].aps) == 19 and prod.rule_dfas[0]._delta is None
+    assert prod.cost.max() == 3.0 and prod.cost.min() == 0.0  # state 7 carries all the atoms
+    _assert_matches_reference(prod, compose(ego), [3.0], semantics, [None])

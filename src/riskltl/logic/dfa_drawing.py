@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from riskltl.logic.guards import guard_text
-
 __all__ = ["plot_dfa"]
 
 
@@ -17,7 +15,7 @@ def plot_dfa(dfa, ax=None):
     """Draw ``dfa`` (a :class:`~riskltl.logic.automaton.DFA`) with matplotlib; return the Figure.
 
     States lie on a circle; final states get a double circle, the initial state an incoming
-    arrow, and each edge its guard (:func:`~riskltl.logic.guards.guard_text`). Draws into
+    arrow, and each edge its guard (:meth:`~riskltl.logic.automaton.DFA.edge_guards`). Draws into
     ``ax`` when given, else into a new Figure sized to the number of states.
     """
     from matplotlib.figure import Figure
@@ -54,9 +52,8 @@ def plot_dfa(dfa, ax=None):
                                  lw=1.2, color="black", shrinkA=0, shrinkB=0))
     ax.text(*(tip + u0 * 0.62), "start", ha="center", va="center", fontsize=7)
 
-    edges = dfa.edges()
-    for (q, r), letters in edges.items():
-        label = guard_text(letters, dfa.aps)
+    edges = dfa.edge_guards()
+    for (q, r), label in edges.items():
         if q == r:
             # the initial arrow comes in along `outward`; turn that state's loop aside
             u = outward[q] if q != dfa.initial else rot(outward[q], -np.pi / 2)

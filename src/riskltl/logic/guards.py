@@ -2,14 +2,21 @@
 
 This module owns :func:`guard_text`, the text of a Boolean function over a DFA's atomic
 propositions that is true exactly on a given set of letters (letter ``k`` has bit ``i`` set iff
-``aps[i]`` holds). :meth:`~riskltl.logic.automaton.DFA.to_dot` and the drawing label edges with it.
+``aps[i]`` holds), and :func:`cubes_text`, the text of a union of cubes (the paths of a
+transition diagram) with adjacent cubes merged, which needs no letters.
+:meth:`~riskltl.logic.automaton.DFA.to_dot` and the drawing label edges with them: with
+:func:`guard_text` up to :data:`EXACT_GUARD_ATOMS` atoms, with :func:`cubes_text` beyond.
 """
 
 from __future__ import annotations
 
 from typing import Iterable
 
-__all__ = ["guard_text"]
+__all__ = ["guard_text", "cubes_text", "EXACT_GUARD_ATOMS"]
+
+#: Atoms up to which edge guards are minimal sums of products found from the letters.
+EXACT_GUARD_ATOMS = 8
+_MERGE_MAX = 2000  # most cubes of one edge that are merged pairwise
 
 
 def guard_text(letters: Iterable[int], aps: tuple[str, ...]) -> str:
@@ -78,3 +85,52 @@ def guard_text(letters: Iterable[int], aps: tuple[str, ...]) -> str:
 
     chosen.sort(key=lambda p: (-(p[0]), p[1]))
     return " | ".join(term(p) for p in chosen)
+
+
+def cubes_text(cubes: Iterable[tuple[int, int]], aps: tuple[str, ...]) -> str:
+    """The text of the union of ``cubes`` over ``aps``; a cube ``(care, value)`` holds the
+    letters ``k`` with ``k & care == value``. Two cubes that differ in one cared-for bit are
+    merged until none are left, then cubes inside others are dropped (up to 2000 cubes).
+
+    Examples
+    --------
+    >>> cubes_text([(3, 1), (3, 3)], ("a", "b"))
+    'a'
+    >>> cubes_text([(1, 0), (3, 3)], ("a", "b")), cubes_text([(0, 0)], ("a",))
+    ('a & b | !a', 'true')
+    """
+    cur = {(int(c), int(v) & int(c)) for c, v in cubes}
+    if not cur:
+        return "false"
+    if len(cur) == 1:
+        ((care, value),) = cur
+        return _term(care, value, aps)
+    if len(cur) <= _MERGE_MAX:
+        changed = True
+        while changed:
+            changed = False
+            for care, value in sorted(cur):
+                for b in range(len(aps)):
+                    bit = 1 << b
+                    if care & bit and (care, value ^ bit) in cur and (care, value) in cur:
+                        cur -= {(care, value), (care, value ^ bit)}
+                        cur.add((care & ~bit, value & ~bit))
+                        changed = True
+                        break
+        cur = {(c, v) for c, v in cur
+               if not any((c2, v2) != (c, v) and c2 & c == c2 and v & c2 == v2 for c2, v2 in cur)}
+
+    return " | ".join(_term(c, v, aps) for c, v in sorted(cur, key=lambda p: (-p[1], p[0])))
+
+
+def _term(care: int, value: int, aps: tuple[str, ...]) -> str:
+    """The conjunction of the literals of cube ``(care, value)``."""
+    if not care:
+        return "true"
+    lits = []
+    i = 0
+    while care >> i:
+        if care >> i & 1:
+            lits.append(aps[i] if value >> i & 1 else "!" + aps[i])
+        i += 1
+    return " & ".join(lits)

@@ -1,18 +1,22 @@
-"""Formula progression: the residual graph of a co-safe NNF formula and its minimal quotient.
+"""Formula progression over symbolic letters: the residual graph of a co-safe NNF formula and its
+minimal quotient, with transitions as decision diagrams over the atoms.
 
 This module owns the construction behind :func:`riskltl.logic.automaton.translate` (see
 ``docs/ltl.md``, section 5): :class:`Progression` (residuals as antichains of cubes over the
-formula's literals, ``X``- and ``U``-sub-formulas), :func:`residual_graph` (all residuals
-reachable under progression and their successor table), :func:`valid_states` (the greatest
-fixpoint that decides good prefixes) and :func:`minimise` (Moore partition refinement on
-hashed signatures, Hopcroft's algorithm for long refinements, BFS renumbering). Every step is
-iterative and bounded: :class:`Limits` caps the residuals, the transitions and the steps of
-progression, minimisation has a budget of its own, and each cap is refused with a
-:class:`~riskltl.errors.SpecError` that says what to do.
+formula's literals, ``X``- and ``U``-sub-formulas; the progression of an atom, a cube or a
+residual as a decision diagram whose leaves are residuals), :func:`residual_graph` (all
+residuals reachable under progression, each with the diagram of its successors),
+:func:`valid_states` (the greatest fixpoint that decides good prefixes) and :func:`minimise`
+(Moore partition refinement on reduced diagrams, Hopcroft's algorithm for long refinements over
+few letters, BFS renumbering). No step enumerates the ``2**|aps|`` letters: the cost follows
+the residuals and the nodes of their diagrams. Every step is bounded: :class:`Limits` caps the
+residuals, the diagram nodes and the steps of progression, minimisation has a budget of its own,
+and each cap is refused with a :class:`~riskltl.errors.SpecError` that says what to do.
 
-A state's successors depend only on the atomic propositions its residual mentions (its
-*support*), so each state is progressed by the ``2**|support|`` letters over its support and
-the row over all ``2**|aps|`` letters is filled in by numpy.
+Progression by a symbolic letter is Shannon expansion done by ``apply``: the diagram of a literal
+tests its proposition, ``prog(X g)`` is the leaf ``g``, ``prog(g U h) = prog(h) | (prog(g) &
+(g U h))``, and cubes and residuals combine their atoms' diagrams leafwise with the Boolean
+algebra on residuals; a residual's diagram thus splits only on the atoms it reads.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Iterable
 import numpy as np
 
 from riskltl.errors import FragmentError, SpecError
+from riskltl.logic.bdd import Diagrams, TransitionDiagram, reduce_relabel, unique_pairs
 from riskltl.logic.formula import And, Atom, FalseF, Formula, Next, Not, Or, TrueF, Until, fold
 
 __all__ = ["Limits", "Progression", "residual_graph", "valid_states", "minimise"]
@@ -32,9 +37,12 @@ __all__ = ["Limits", "Progression", "residual_graph", "valid_states", "minimise"
 # in minimal DNF.
 TRUE_RES: frozenset = frozenset([0])
 FALSE_RES: frozenset = frozenset()
+FALSE_ID, TRUE_ID = 0, 1  # interned ids of FALSE_RES and TRUE_RES (leaf values of diagrams)
 
 _SPLIT = "split the rule into several smaller rules (each translated on its own)"
-_ATOM_STEP = 5  # steps charged for progressing one atom (a subset test of cubes is one step)
+_APPLY_STEP = 4  # steps charged per recursive call of apply (a subset test of cubes is one step)
+_CUBE_CACHE = 200_000  # most cubes whose diagrams are kept
+LEAF_FACTOR = 4  # residuals met as leaves, per residual allowed as a state
 
 
 @dataclass(frozen=True)
@@ -44,15 +52,20 @@ class Limits:
     Parameters
     ----------
     max_states
-        Residuals (DFA states before minimisation).
+        Residuals (DFA states before minimisation); residuals met as leaves while diagrams are
+        combined (intermediate ones included) are capped at :data:`LEAF_FACTOR` times as many.
     max_transitions
-        Residuals times letters (entries of the transition table).
+        Guard cubes of the residuals' transitions (paths of their decision diagrams).
+    max_nodes
+        Decision-diagram nodes of the whole construction.
     max_work
-        Steps of progression (cube operations of the Boolean algebra on residuals).
+        Steps of progression (cube operations of the Boolean algebra on residuals and calls of
+        ``apply`` on diagrams).
     """
 
     max_states: int
     max_transitions: int
+    max_nodes: int
     max_work: int
 
 
@@ -62,24 +75,35 @@ class Progression:
     Atoms are literals, ``X g`` and ``g U h`` sub-formulas, numbered: the literals of
     proposition ``aps[b]`` are atoms ``2b`` (positive) and ``2b + 1`` (negative), the others
     follow. A cube is an ``int`` bit mask of atom ids (their conjunction); a residual is an
-    antichain of cubes (a frozenset of ints) read as their disjunction.
+    antichain of cubes (a frozenset of ints) read as their disjunction. Residuals met as leaves
+    are interned (:meth:`intern`): ``self.res[i]`` is residual ``i``, ``0`` is false, ``1`` true.
+    The diagrams live in ``self.dd`` (:class:`~riskltl.logic.bdd.Diagrams`).
     """
 
-    def __init__(self, formula: Formula, aps: tuple[str, ...], max_work: int):
+    def __init__(self, formula: Formula, aps: tuple[str, ...], max_work: int,
+                 max_nodes: int | None = None, max_leaves: int | None = None):
         n = len(aps)
         self.aps = aps
         self.bit = {p: i for i, p in enumerate(aps)}
         self.atom_id: dict[Formula, int] = {}
         # ("lit", bit, positive) | ("X", residual) | ("U", residual_l, residual_r)
         self.kind: list[tuple] = [("lit", i // 2, i % 2 == 0) for i in range(2 * n)]
-        self.supp: list[int] = [1 << (i // 2) for i in range(2 * n)]  # propositions read
         self.positive_lits = sum(1 << (2 * b) for b in range(n))
-        self.prog_cache: dict[tuple[int, int], frozenset] = {}
-        self.supp_cache: dict[int, int] = {}
         self.until_kids: dict[int, list[int]] = {}  # the U atoms in the operands of a U atom
         self.ids_cache: dict[int, list[int]] = {}
         self.work = 0
         self.max_work = max_work
+        self.dd = Diagrams(n, max_nodes)
+        self.res: list[frozenset] = [FALSE_RES, TRUE_RES]  # interned residuals: leaf values
+        self.res_id: dict[frozenset, int] = {FALSE_RES: FALSE_ID, TRUE_RES: TRUE_ID}
+        self.atom_fn: dict[int, int] = {}
+        self.cube_fn: dict[int, int] = {0: ~TRUE_ID}
+        self.leaf_and: dict[tuple[int, int], int] = {}
+        self.leaf_or: dict[tuple[int, int], int] = {}
+        self.memo_and: dict = {}
+        self.memo_or: dict = {}
+        self._charged_steps = 0
+        self.max_leaves = max_leaves
         self.initial = self._build(formula)
 
     def charge(self, steps: int) -> None:
@@ -156,24 +180,6 @@ class Progression:
                 self.ids_cache[cube] = ids
         return ids
 
-    def cube_support(self, cube: int) -> int:
-        """Bit mask of the propositions the progression of ``cube`` reads."""
-        mask = self.supp_cache.get(cube)
-        if mask is None:
-            supp = self.supp
-            mask = 0
-            for a in self.cube_ids(cube):
-                mask |= supp[a]
-            self.supp_cache[cube] = mask
-        return mask
-
-    def support(self, res: frozenset) -> int:
-        """Bit mask of the propositions the progression of ``res`` reads."""
-        mask = 0
-        for cube in res:
-            mask |= self.cube_support(cube)
-        return mask
-
     # -- atoms ------------------------------------------------------------------------
 
     def _build(self, formula: Formula) -> frozenset:
@@ -208,10 +214,9 @@ class Progression:
         if hit is not None:
             return hit
         if isinstance(g, Next):
-            entry, supp = ("X", vals[0]), 0
+            entry = ("X", vals[0])
         elif isinstance(g, Until):
             entry = ("U", vals[0], vals[1])
-            supp = self.support(vals[0]) | self.support(vals[1])
             kids = {b for res in vals for cube in res for b in _ids(cube) if self.kind[b][0] == "U"}
             self.until_kids[len(self.kind)] = sorted(kids)
         else:  # pragma: no cover - guarded by the fragment check
@@ -219,122 +224,127 @@ class Progression:
         i = len(self.kind)
         self.atom_id[g] = i
         self.kind.append(entry)
-        self.supp.append(supp)
         return i
 
-    # -- progression --------------------------------------------------------------------
+    # -- symbolic progression ------------------------------------------------------------
 
-    def prog_atom(self, a: int, letter: int) -> frozenset:
-        """The progression of atom ``a`` by ``letter`` (cached per letter on its support)."""
+    def intern(self, res: frozenset) -> int:
+        """The id of residual ``res`` (a new one is appended)."""
+        i = self.res_id.get(res)
+        if i is None:
+            i = len(self.res)
+            if self.max_leaves is not None and i >= self.max_leaves:
+                raise SpecError(
+                    f"formula too large to translate: combining its transition guards met more "
+                    f"than {self.max_leaves:,} residuals (a residual's successors alone are too "
+                    f"many); use fewer atoms per rule, or {_SPLIT}"
+                )
+            self.res.append(res)
+            self.res_id[res] = i
+        return i
+
+    def _conj_ids(self, a: int, b: int) -> int:
+        key = (a, b) if a < b else (b, a)
+        r = self.leaf_and.get(key)
+        if r is None:
+            r = self.leaf_and[key] = self.intern(self.conj(self.res[a], self.res[b]))
+        return r
+
+    def _disj_ids(self, a: int, b: int) -> int:
+        key = (a, b) if a < b else (b, a)
+        r = self.leaf_or.get(key)
+        if r is None:
+            r = self.leaf_or[key] = self.intern(self.disj(self.res[a], self.res[b]))
+        return r
+
+    def _and(self, f: int, g: int) -> int:
+        r = self.dd.apply(f, g, self._conj_ids, self.memo_and, FALSE_ID, TRUE_ID)
+        self._charge_apply()
+        return r
+
+    def _or(self, f: int, g: int) -> int:
+        r = self.dd.apply(f, g, self._disj_ids, self.memo_or, TRUE_ID, FALSE_ID)
+        self._charge_apply()
+        return r
+
+    def _charge_apply(self) -> None:
+        new = self.dd.steps - self._charged_steps
+        if new:
+            self._charged_steps = self.dd.steps
+            self.charge(_APPLY_STEP * new)
+
+    def atom_diagram(self, a: int) -> int:
+        """The diagram of the progression of atom ``a`` (leaves: residual ids)."""
+        hit = self.atom_fn.get(a)
+        if hit is not None:
+            return hit
         entry = self.kind[a]
         if entry[0] == "lit":
             _, bit, positive = entry
-            return TRUE_RES if bool(letter >> bit & 1) == positive else FALSE_RES
-        if entry[0] == "X":
-            return entry[1]
-        hit = self.prog_cache.get((a, letter & self.supp[a]))
-        if hit is not None:
-            return hit
-        return self._prog_until(a, letter)
+            f = self.dd.mk(bit, ~FALSE_ID, ~TRUE_ID) if positive else self.dd.mk(bit, ~TRUE_ID, ~FALSE_ID)
+        elif entry[0] == "X":
+            f = ~self.intern(entry[1])
+        else:
+            return self._until_diagram(a)
+        self.atom_fn[a] = f
+        return f
 
-    def _prog_until(self, a: int, letter: int) -> frozenset:
+    def _until_diagram(self, a: int) -> int:
         """``prog(g U h) = prog(h) | (prog(g) & (g U h))``, the ``U`` atoms of ``g`` and ``h``
-        progressed first (an explicit stack, so nested ``U`` need no recursion)."""
-        cache, supp, kind = self.prog_cache, self.supp, self.kind
+        done first (an explicit stack, so nested ``U`` need no recursion)."""
+        fn, kind = self.atom_fn, self.kind
         stack = [a]
         while stack:
             u = stack[-1]
-            if (u, letter & supp[u]) in cache:
+            if u in fn:
                 stack.pop()
                 continue
-            _, left, right = kind[u]
-            kids = self.until_kids[u]
-            self.charge(_ATOM_STEP * (1 + len(kids)))
-            missing = [b for b in kids if (b, letter & supp[b]) not in cache]
+            missing = [b for b in self.until_kids[u] if b not in fn]
             if missing:
                 stack.extend(missing)
                 continue
             stack.pop()
-            cache[(u, letter & supp[u])] = self.disj(
-                self.progress(right, letter),
-                self.conj(self.progress(left, letter), frozenset((1 << u,))),
-            )
-        return cache[(a, letter & supp[a])]
+            _, left, right = kind[u]
+            stay = self._and(self.diagram(left), ~self.intern(frozenset((1 << u,))))
+            fn[u] = self._or(self.diagram(right), stay)
+        return fn[a]
 
-    def progress(self, res: frozenset, letter: int) -> frozenset:
-        """The residual ``res`` progressed by one letter."""
-        self.charge(len(res) + _ATOM_STEP * sum(c.bit_count() for c in res))
-        out = FALSE_RES
-        for cube in res:
-            c = TRUE_RES
-            for a in self.cube_ids(cube):
-                c = self.conj(c, self.prog_atom(a, letter))
-                if not c:
-                    break
-            out = self.disj(out, c)
-            if out == TRUE_RES:
+    def cube_diagram(self, cube: int) -> int:
+        """The diagram of the progression of ``cube``: its atoms' diagrams conjoined, lowest
+        atom first, every prefix cached (cubes of one residual share their prefixes)."""
+        ids = self.cube_ids(cube)
+        if len(ids) == 1:  # one atom: no cache keyed by a (possibly long) int needed
+            return self.atom_diagram(ids[0])
+        hit = self.cube_fn.get(cube)
+        if hit is not None:
+            return hit
+        f, prefix = ~TRUE_ID, 0
+        for a in ids:
+            prefix |= 1 << a
+            hit = self.cube_fn.get(prefix)
+            if hit is not None:
+                f = hit
+                continue
+            f = self._and(f, self.atom_diagram(a))
+            if len(self.cube_fn) < _CUBE_CACHE:
+                self.cube_fn[prefix] = f
+            if f == ~FALSE_ID:
+                break
+        return f
+
+    def diagram(self, res: frozenset) -> int:
+        """The diagram of the successors of residual ``res`` (leaves: residual ids)."""
+        self.charge(len(res))
+        out = ~FALSE_ID
+        for cube in sorted(res):
+            out = self._or(out, self.cube_diagram(cube))
+            if out == ~TRUE_ID:
                 break
         return out
 
-    def successors(self, res: frozenset, bits: list[int], letters: list[int]) -> list[frozenset]:
-        """``progress(res, letter)`` for every letter of ``letters``, the letters over the
-        propositions ``bits`` (as made by :class:`_LetterSets`: ``letters[j]`` has
-        ``bits[k]`` set iff bit ``k`` of ``j`` is).
-
-        Per cube the vector over the letters is built one proposition at a time: it doubles
-        for ``bits[k]``, and the cube's atoms whose support ends at ``bits[k]`` are conjoined
-        in, once per distinct value of their support.
-        """
-        self.charge(len(res) * len(letters) + _ATOM_STEP * sum(c.bit_count() for c in res))
-        supp = self.supp
-        last = {b: k for k, b in enumerate(bits)}
-        vecs: list[list[frozenset]] = []
-        for cube in res:
-            groups: dict[int, list[int]] = {}
-            for a in self.cube_ids(cube):
-                k = last[supp[a].bit_length() - 1] if supp[a] else -1
-                groups.setdefault(k, []).append(a)
-            v = TRUE_RES
-            for a in groups.get(-1, ()):
-                v = self.conj(v, self.prog_atom(a, 0))
-            vec = [v]
-            for k in range(len(bits)):
-                vec = vec + vec
-                group = groups.get(k)
-                if group and v:
-                    self._conjoin_group(vec, group, letters)
-            vecs.append(vec)
-        if len(vecs) <= 1:
-            return vecs[0] if vecs else [FALSE_RES] * len(letters)
-        out = []
-        for parts in zip(*vecs):  # the disjunction of the cubes' progressions, per letter
-            if TRUE_RES in parts:
-                out.append(TRUE_RES)
-            else:
-                out.append(self.minimise([c for part in parts for c in part]))
-        return out
-
-    def _conjoin_group(self, vec: list[frozenset], group: list[int], letters: list[int]) -> None:
-        """``vec[j] &= (the conjunction of the atoms of group progressed by letters[j])``."""
-        mask = 0
-        for a in group:
-            mask |= self.supp[a]
-        self.charge(len(vec))
-        local: dict[int, frozenset] = {}
-        for j, r in enumerate(vec):
-            if not r:
-                continue
-            key = letters[j] & mask
-            g = local.get(key)
-            if g is None:
-                self.charge(_ATOM_STEP * len(group))
-                g = TRUE_RES
-                for a in group:
-                    g = self.conj(g, self.prog_atom(a, letters[j]))
-                    if not g:
-                        break
-                local[key] = g
-            vec[j] = self.conj(r, g)
+    def progress(self, res: frozenset, letter: int) -> frozenset:
+        """The residual ``res`` progressed by one letter (bit ``i`` of ``letter``: ``aps[i]``)."""
+        return self.res[self.dd.evaluate(self.diagram(res), letter)]
 
 
 def _ids(cube: int) -> list[int]:
@@ -352,180 +362,106 @@ def _ids(cube: int) -> list[int]:
 # --------------------------------------------------------------------------------------------
 
 
-class _LetterSets:
-    """Per support mask: the letters over the support, and each full letter's index there."""
-
-    def __init__(self, n_aps: int):
-        self.n_aps = n_aps
-        self.all_letters = np.arange(1 << n_aps, dtype=np.int64)
-        self.cache: dict[int, tuple[list[int], list[int], np.ndarray]] = {}
-
-    def get(self, mask: int) -> tuple[list[int], list[int], np.ndarray]:
-        hit = self.cache.get(mask)
-        if hit is None:
-            bits = [b for b in range(self.n_aps) if mask >> b & 1]
-            letters = [0]
-            index = np.zeros(len(self.all_letters), dtype=np.int16 if len(bits) < 16 else np.int32)
-            for k, b in enumerate(bits):
-                letters += [x | 1 << b for x in letters]
-                index |= (((self.all_letters >> b) & 1) << k).astype(index.dtype)
-            hit = self.cache[mask] = (bits, letters, index)
-        return hit
+_BATCH_MIN = 32  # fewer new residuals than this: their leaves are listed in plain Python
+_FIXPOINT_ROUNDS = 64  # vectorised rounds of the validity fixpoint before a work list takes over
 
 
-def residual_graph(
-    pr: Progression, n_aps: int, limits: Limits
-) -> tuple[list[frozenset], np.ndarray, list[list[int]]]:
-    """All residuals reachable from ``pr.initial``, their successor table over all
-    ``2**n_aps`` letters and, per residual, its distinct successors."""
-    n_letters = 1 << n_aps
-    max_states = min(limits.max_states, max(1, limits.max_transitions // n_letters))
-    states = [pr.initial]
-    index = {pr.initial: 0}
-    rows: list[np.ndarray] = []
-    edges: list[list[int]] = []
-    letter_sets = _LetterSets(n_aps)
-    i = 0
-    while i < len(states):
-        res = states[i]
-        bits, letters, where = letter_sets.get(pr.support(res))
-        sub = []
-        for nxt in pr.successors(res, bits, letters):
-            j = index.get(nxt)
-            if j is None:
-                j = len(states)
-                if j >= max_states:
-                    raise _too_many_states(limits, n_aps, n_letters)
-                index[nxt] = j
-                states.append(nxt)
-            sub.append(j)
-        rows.append(np.asarray(sub, dtype=np.int32)[where])
-        edges.append(sorted(set(sub)))
-        i += 1
-    return states, np.stack(rows), edges
+def residual_graph(pr: Progression, limits: Limits) -> tuple[list[int], list[int], np.ndarray, np.ndarray]:
+    """All residuals reachable from ``pr.initial`` (breadth first, a level at a time): their
+    residual ids, the root of each one's successor diagram (leaves: residual ids) and the
+    edges ``src -> dst`` between them (state indices; each distinct successor once)."""
+    first = pr.intern(pr.initial)
+    states = [first]
+    state_of = np.full(1024, -1, dtype=np.int64)  # residual id -> state index
+    state_of[first] = 0
+    roots: list[int] = []
+    srcs: list[np.ndarray] = []
+    dsts: list[np.ndarray] = []
+    done = 0
+    cubes = 0
+    while done < len(states):
+        batch = []
+        for r in states[done:]:
+            root = pr.diagram(pr.res[r])
+            cubes += pr.dd.num_paths(root)
+            if cubes > limits.max_transitions:
+                raise SpecError(
+                    f"formula too large to translate: its DFA needs more than "
+                    f"{limits.max_transitions:,} transitions (guard cubes, over "
+                    f"{pr.dd.n_vars} atoms); use fewer atoms per rule, or {_SPLIT}"
+                )
+            batch.append(root)
+        roots.extend(batch)
+        if len(batch) < _BATCH_MIN:
+            pairs = [(done + i, leaf) for i, root in enumerate(batch) for leaf in pr.dd.leaves(root)]
+            src = np.array([p[0] for p in pairs], dtype=np.int64)
+            leaf = np.array([p[1] for p in pairs], dtype=np.int64)
+        else:
+            src, leaf = pr.dd.leaves_of_many(batch)
+            src += done
+        pr.charge(len(leaf))
+        done = len(states)
+        if len(pr.res) > len(state_of):
+            grown = np.full(2 * len(pr.res), -1, dtype=np.int64)
+            grown[: len(state_of)] = state_of
+            state_of = grown
+        fresh = np.unique(leaf[state_of[leaf] < 0])
+        if len(states) + fresh.size > limits.max_states:
+            raise SpecError(
+                f"formula too large to translate: more than {limits.max_states:,} "
+                f"residuals (DFA states before minimisation); {_SPLIT}"
+            )
+        state_of[fresh] = np.arange(len(states), len(states) + fresh.size)
+        states.extend(fresh.tolist())
+        srcs.append(src)
+        dsts.append(state_of[leaf])
+    return states, roots, np.concatenate(srcs), np.concatenate(dsts)
 
 
-def _too_many_states(limits: Limits, n_aps: int, n_letters: int) -> SpecError:
-    if limits.max_states * n_letters <= limits.max_transitions:
-        return SpecError(
-            f"formula too large to translate: more than {limits.max_states:,} residuals "
-            f"(DFA states before minimisation); {_SPLIT}"
-        )
-    return SpecError(
-        f"formula too large to translate: its DFA needs more than "
-        f"{limits.max_transitions:,} transitions ({n_letters:,} letters per state over "
-        f"{n_aps} atoms); use fewer atoms per rule, or {_SPLIT}"
-    )
-
-
-def valid_states(states: list[frozenset], edges: list[list[int]]) -> np.ndarray:
+def valid_states(is_true: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Residuals every infinite continuation satisfies: no infinite path avoids ``true``.
 
     Greatest fixpoint: ``Z`` = the largest set of non-true residuals each of which has a
-    successor in ``Z``; the valid residuals are the complement of ``Z``. ``edges[q]`` lists
-    the distinct successors of ``q``.
+    successor in ``Z``; the valid residuals are the complement of ``Z``. ``is_true[q]`` says
+    whether residual ``q`` is ``true``; the edges ``src -> dst`` list each distinct successor
+    once. Vectorised rounds drop the residuals without a successor in ``Z``; a long fixpoint
+    (a deep chain) goes on with a work list.
     """
-    n = len(states)
-    in_z = np.array([s != TRUE_RES for s in states], dtype=bool)
-    count = np.zeros(n, dtype=np.int64)  # distinct successors inside Z
-    preds: list[list[int]] = [[] for _ in range(n)]
-    for q in range(n):
-        for r in edges[q]:
-            preds[r].append(q)
-            if in_z[r]:
-                count[q] += 1
-    queue = deque(q for q in range(n) if in_z[q] and count[q] == 0)
+    n = len(is_true)
+    in_z = ~np.asarray(is_true, dtype=bool)
+    count = np.bincount(src[in_z[dst]], minlength=n)  # distinct successors inside Z
+    for _ in range(_FIXPOINT_ROUNDS):
+        drop = in_z & (count == 0)
+        if not drop.any():
+            return ~in_z
+        in_z[drop] = False
+        count -= np.bincount(src[drop[dst]], minlength=n)
+    order = np.argsort(dst, kind="stable")
+    cuts = np.searchsorted(dst[order], np.arange(n + 1)).tolist()
+    pred = src[order].tolist()
+    z = in_z.tolist()
+    cnt = count.tolist()
+    queue = deque(q for q in range(n) if z[q] and cnt[q] == 0)
     while queue:
         q = queue.popleft()
-        if not in_z[q]:
+        if not z[q]:
             continue
-        in_z[q] = False
-        for p in preds[q]:
-            if in_z[p]:
-                count[p] -= 1
-                if count[p] == 0:
+        z[q] = False
+        for p in pred[cuts[q] : cuts[q + 1]]:
+            if z[p]:
+                cnt[p] -= 1
+                if cnt[p] == 0:
                     queue.append(p)
-    return ~in_z
+    return ~np.array(z, dtype=bool)
 
 
 # --------------------------------------------------------------------------------------------
 # Minimisation
 # --------------------------------------------------------------------------------------------
 
-_WEIGHTS_SEED = 20240611
-_CHUNK = 1 << 20  # table entries hashed at a time
-_SMALL = 4096  # tables up to this many entries are minimised in plain Python
 _MOORE_ROUNDS = 64  # Moore rounds before a long refinement goes on with Hopcroft's algorithm
-_HOPCROFT_MAX = 1 << 19  # largest table (states x kinds of letters) given to Hopcroft
-_MOORE_BUDGET = 500_000_000  # most table entries read by Moore rounds
-
-
-def _signature_hash(block: np.ndarray, succ: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """A 64-bit hash of each state's (block, blocks of its successors) signature."""
-    n, L = succ.shape
-    ub = block.view(np.uint64)
-    h = ub * weights[0]
-    rows = max(1, _CHUNK // max(L, 1))
-    for s in range(0, n, rows):
-        part = ub[succ[s : s + rows]]
-        part *= weights[1:]
-        h[s : s + rows] += part.sum(axis=1, dtype=np.uint64)
-    return h
-
-
-def _is_stable(block: np.ndarray, succ: np.ndarray, final: np.ndarray) -> bool:
-    """Whether the partition ``block`` respects ``final`` and is a congruence of ``succ``."""
-    _, rep = np.unique(block, return_index=True)  # first member of each block
-    mine = rep[block]
-    if not np.array_equal(final, final[mine]):
-        return False
-    rows = max(1, _CHUNK // max(succ.shape[1], 1))
-    for s in range(0, len(block), rows):
-        if not np.array_equal(block[succ[s : s + rows]], block[succ[mine[s : s + rows]]]):
-            return False
-    return True
-
-
-def _moore_exact(succ: np.ndarray, final: np.ndarray) -> np.ndarray:
-    """Moore partition refinement on exact signatures (the fallback of :func:`_moore`)."""
-    block = final.astype(np.int64)
-    n_blocks = len(np.unique(block))
-    while True:
-        sig = np.column_stack([block, block[succ]])
-        _, new = np.unique(sig, axis=0, return_inverse=True)
-        block = new.reshape(-1).astype(np.int64)
-        n_new = int(block.max()) + 1
-        if n_new == n_blocks:
-            return block
-        n_blocks = n_new
-
-
-def _moore_small(succ: np.ndarray, final: np.ndarray) -> np.ndarray:
-    """Moore partition refinement in plain Python (fastest for small tables)."""
-    rows = succ.tolist()
-    block = [1 if x else 0 for x in final.tolist()]
-    n_blocks = len(set(block))
-    while True:
-        ids: dict[tuple, int] = {}
-        new = [
-            ids.setdefault((block[q], tuple([block[r] for r in row])), len(ids))
-            for q, row in enumerate(rows)
-        ]
-        block = new
-        if len(ids) == n_blocks:
-            return np.array(block, dtype=np.int64)
-        n_blocks = len(ids)
-
-
-_WEIGHTS: list[np.ndarray] = []
-
-
-def _weights(size: int) -> np.ndarray:
-    """``size`` fixed odd 64-bit multipliers for :func:`_signature_hash`."""
-    if not _WEIGHTS or len(_WEIGHTS[0]) < size:
-        rng = np.random.default_rng(_WEIGHTS_SEED)
-        _WEIGHTS[:] = [rng.integers(1, 2**63, size=max(size, 64), dtype=np.uint64) | np.uint64(1)]
-    return _WEIGHTS[0][:size]
+_HOPCROFT_MAX = 1 << 19  # largest table (states x letters) given to Hopcroft
+_MOORE_BUDGET = 200_000_000  # most diagram nodes and states relabelled by Moore rounds
 
 
 def _hopcroft(succ: np.ndarray, block: np.ndarray) -> np.ndarray:
@@ -569,110 +505,73 @@ def _hopcroft(succ: np.ndarray, block: np.ndarray) -> np.ndarray:
     return np.array(block_of, dtype=np.int64)
 
 
-def _moore(succ: np.ndarray, final: np.ndarray) -> np.ndarray:
-    """The coarsest congruence of ``succ`` that respects ``final``.
+def _moore(var, lo, hi, roots, final: np.ndarray, n_vars: int) -> np.ndarray:
+    """The coarsest congruence of the transition diagrams that respects ``final``.
 
-    Moore refinement with signatures compared by a 64-bit hash; after
-    :data:`_MOORE_ROUNDS` rounds a long refinement (a deep chain of states) goes on with
-    :func:`_hopcroft` when the table is small enough, and is refused past
-    :data:`_MOORE_BUDGET` table entries read. The result is verified to be stable, which
-    makes it exact (hashing never splits equivalent states, and a stable partition that
-    respects ``final`` never merges inequivalent ones); on a collision the exact refinement
-    runs instead.
+    Each round relabels every diagram's leaves by the blocks of the current partition and
+    reduces it (:func:`~riskltl.logic.bdd.reduce_relabel`): two states stay together iff their
+    blocks and their relabelled, reduced diagrams (canonical, so compared by root id) agree.
+    This is exact Moore refinement, no hashing. After :data:`_MOORE_ROUNDS` rounds a long
+    refinement over few letters goes on with :func:`_hopcroft` on the full table; past
+    :data:`_MOORE_BUDGET` it is refused.
     """
-    n, L = succ.shape
-    weights = _weights(L + 1)
+    n = len(roots)
     block = final.astype(np.int64)
     n_blocks = len(np.unique(block))
     rounds = 0
     while True:
         rounds += 1
-        if rounds > _MOORE_ROUNDS and n * L <= _HOPCROFT_MAX:
-            block = _hopcroft(succ, block)
-            break
-        if rounds * n * L > _MOORE_BUDGET:
+        if rounds > _MOORE_ROUNDS and n << n_vars <= _HOPCROFT_MAX:
+            succ = TransitionDiagram(n_vars, var, lo, hi, roots).dense()
+            return _hopcroft(succ, block)
+        if rounds * (len(var) + n) > _MOORE_BUDGET:
             raise SpecError(
-                f"formula too large to translate: minimising its DFA ({n:,} states, {L:,} "
-                f"kinds of letters) takes too long; use fewer atoms per rule, or {_SPLIT}"
+                f"formula too large to translate: minimising its DFA ({n:,} states, "
+                f"{len(var):,} guard nodes) takes too long; use fewer atoms per rule, or {_SPLIT}"
             )
-        _, new = np.unique(_signature_hash(block, succ, weights), return_inverse=True)
-        block = new.reshape(-1).astype(np.int64)
+        _, _, _, sig = reduce_relabel(var, lo, hi, roots, block)
+        block = unique_pairs(block, sig)[2].astype(np.int64)
         n_new = int(block.max()) + 1
         if n_new == n_blocks:
-            break
+            return block
         n_blocks = n_new
-    if _is_stable(block, succ, final):
-        return block
-    return _moore_exact(succ, final)  # pragma: no cover - needs a 64-bit hash collision
 
 
-def _bfs_order(qdelta: np.ndarray, start: int) -> np.ndarray:
-    """Blocks in BFS order from ``start``, successors taken in increasing letter order."""
+def _bfs_order(dg: TransitionDiagram, start: int) -> list[int]:
+    """States of ``dg`` in BFS order from ``start``, successors in increasing letter order."""
+    succ = dg.successor_lists()
     order = [start]
-    if qdelta.shape[1] <= 16:
-        seen_list = [False] * len(qdelta)
-        seen_list[start] = True
-        rows = qdelta.tolist()
-        for b in order:
-            for c in rows[b]:
-                if not seen_list[c]:
-                    seen_list[c] = True
-                    order.append(c)
-        return np.array(order, dtype=np.int64)
-    seen = np.zeros(len(qdelta), dtype=bool)
-    seen[start] = True
-    for b in order:
-        row = qdelta[b]
-        new = row[~seen[row]]  # unseen targets in letter order, with repeats
-        if new.size:
-            uniq, first = np.unique(new, return_index=True)
-            new = uniq[np.argsort(first)]
-            seen[new] = True
-            order.extend(new.tolist())
-    return np.array(order, dtype=np.int64)
-
-
-def _distinct_columns(succ: np.ndarray) -> np.ndarray:
-    """Indices of one column of each kind (letters with equal columns behave alike), found by
-    a 64-bit hash of the columns and verified exactly."""
-    n, L = succ.shape
-    if len(np.unique(succ[0])) == L:  # the first row already tells every letter apart
-        return np.arange(L)
-    weights = _weights(n)
-    h = np.zeros(L, dtype=np.uint64)
-    rows = max(1, _CHUNK // max(L, 1))
-    for s in range(0, n, rows):
-        part = succ[s : s + rows].astype(np.uint64)
-        part *= weights[s : s + rows, None]
-        h += part.sum(axis=0, dtype=np.uint64)
-    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
-    rep = first[inverse.reshape(-1)]
-    for s in range(0, n, rows):
-        if not np.array_equal(succ[s : s + rows], succ[s : s + rows][:, rep]):
-            return np.arange(L)  # pragma: no cover - needs a 64-bit hash collision
-    return np.sort(first)
+    seen = bytearray(len(succ))
+    seen[start] = 1
+    for q in order:
+        for r in succ[q]:
+            if not seen[r]:
+                seen[r] = 1
+                order.append(r)
+    return order
 
 
 def minimise(
-    succ: np.ndarray, final: np.ndarray, initial: int
-) -> tuple[np.ndarray, int, frozenset[int]]:
-    """The minimal DFA of ``succ`` with final states ``final``, renumbered in BFS order from
-    ``initial`` (which becomes state 0)."""
-    if succ.size <= _SMALL:
-        block = _moore_small(succ, final)
-    else:
-        # letters with the same column everywhere behave alike: refine over one of each
-        cols = _distinct_columns(succ)
-        block = _moore(succ if len(cols) == succ.shape[1] else np.take(succ, cols, axis=1), final)
+    pr: Progression, states: list[int], roots: list[int], valid: np.ndarray
+) -> tuple[TransitionDiagram, int, frozenset[int]]:
+    """The minimal DFA of the residual graph, renumbered in BFS order from the first residual
+    (which becomes state 0): its transition diagram, initial state and final states."""
+    n_vars = pr.dd.n_vars
+    var, lo, hi = pr.dd.arrays()
+    leaf_state = np.zeros(len(pr.res), dtype=np.int64)
+    leaf_state[np.asarray(states, dtype=np.int64)] = np.arange(len(states))
+    # the diagrams of the states alone, their leaves renamed to state indices
+    var, lo, hi, root = reduce_relabel(var, lo, hi, np.asarray(roots, dtype=np.int64), leaf_state)
+    block = _moore(var, lo, hi, root, valid, n_vars)
     n_blocks = int(block.max()) + 1
     _, rep = np.unique(block, return_index=True)  # first member of each block
-    if not np.array_equal(rep, np.arange(len(block))):
-        succ = np.take(succ, rep, axis=0)
-    qdelta = np.take(block, succ)
-    perm = _bfs_order(qdelta, int(block[initial]))  # new -> old block
-    old_to_new = np.full(n_blocks, -1, dtype=np.int64)
+    quotient = TransitionDiagram(n_vars, *reduce_relabel(var, lo, hi, root[rep], block))
+    perm = _bfs_order(quotient, int(block[0]))  # new -> old block
+    old_to_new = np.full(n_blocks, n_blocks, dtype=np.int64)  # unreachable blocks: dropped
     old_to_new[perm] = np.arange(len(perm))
-    delta = np.take(old_to_new, np.take(qdelta, perm, axis=0))
-    final_blocks = {int(block[q]) for q in np.flatnonzero(final)}
-    fin = frozenset(int(old_to_new[b]) for b in final_blocks if old_to_new[b] >= 0)
-    return delta, 0, fin
+    qv, ql, qh, qr = reduce_relabel(quotient.var, quotient.lo, quotient.hi,
+                                    quotient.root[np.asarray(perm)], old_to_new)
+    dg = TransitionDiagram(n_vars, qv, ql, qh, qr)
+    final_blocks = {int(block[q]) for q in np.flatnonzero(valid)}
+    fin = frozenset(int(old_to_new[b]) for b in final_blocks if old_to_new[b] < n_blocks)
+    return dg, 0, fin

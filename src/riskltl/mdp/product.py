@@ -140,40 +140,60 @@ def _local_letters(masks: np.ndarray, aps: Sequence[str], pos: dict[str, int]) -
 
 @dataclass
 class _Monitor:
-    """One automaton inside the product, as a table over its local states."""
+    """One automaton inside the product: its local states and how a label moves them.
+
+    The goal and ``absorbing`` rules use the DFA's states as local states; a ``per-step`` rule
+    uses ``2*q + flag`` (a letter into the violating sink is ignored and flagged). Steps follow
+    the DFA's guards (:meth:`~riskltl.logic.automaton.DFA.successors_of`); no table over all
+    ``2**|aps|`` letters is made.
+    """
 
     dfa: DFA
-    table: np.ndarray  # (num_local, 2**|aps|) -> next local state
-    init_table: np.ndarray  # (2**|aps|,) local state after reading the first letter
     size: int
-    violating: np.ndarray  # (num_local,) bool: the state is charged (all False for the goal)
-    accepting: np.ndarray  # (num_local,) bool: goal reached (all False for rules)
+    violating: np.ndarray  # (size,) bool: the state is charged (all False for the goal)
+    accepting: np.ndarray  # (size,) bool: goal reached (all False for rules)
+    flagged: bool  # local state 2*q + flag (per-step rule)
+    initial_local: int
+    final: np.ndarray  # (num_states,) bool: the DFA's final states
+
+    def step(self, local: np.ndarray, masks: np.ndarray, pos: dict[str, int]) -> np.ndarray:
+        """Local states after reading the world labels ``masks`` from ``local``."""
+        q = local >> 1 if self.flagged else local
+        r = self.dfa.successors_of(q, _local_letters(masks, self.dfa.aps, pos))
+        if self.flagged:
+            return np.where(self.final[r], 2 * q + 1, 2 * r)
+        return r
+
+    def table(self, masks: np.ndarray, pos: dict[str, int]) -> np.ndarray:
+        """``(size, len(masks))``: the local state after each label from each local state."""
+        q = np.arange(self.dfa.num_states, dtype=np.int64)
+        qq = np.repeat(q, masks.size)
+        mm = np.tile(masks, q.size)
+        local = 2 * qq if self.flagged else qq
+        out = self.step(local, mm, pos).reshape(q.size, masks.size)
+        return np.repeat(out, 2, axis=0) if self.flagged else out  # the flag does not matter
+
+
+def _final_mask(dfa: DFA) -> np.ndarray:
+    final = np.zeros(dfa.num_states, dtype=bool)
+    final[list(dfa.final)] = True
+    return final
 
 
 def _goal_monitor(dfa: DFA) -> _Monitor:
-    final = np.zeros(dfa.num_states, dtype=bool)
-    final[list(dfa.final)] = True
-    return _Monitor(dfa, dfa.delta.astype(np.int64), dfa.delta[dfa.initial].astype(np.int64),
-                    dfa.num_states, np.zeros(dfa.num_states, dtype=bool), final)
+    final = _final_mask(dfa)
+    return _Monitor(dfa, dfa.num_states, np.zeros(dfa.num_states, dtype=bool), final, False,
+                    dfa.initial, final)
 
 
 def _rule_monitor(dfa: DFA, semantics: CostSemantics) -> _Monitor:
-    delta = dfa.delta.astype(np.int64)
     Q = dfa.num_states
-    final = np.zeros(Q, dtype=bool)
-    final[list(dfa.final)] = True
+    final = _final_mask(dfa)
     if semantics == "absorbing":
-        return _Monitor(dfa, delta, delta[dfa.initial], Q, final, np.zeros(Q, dtype=bool))
-    # per-step: local state = 2*q + flag; a letter into the sink is ignored and flagged.
-    nxt = delta  # (Q, L)
-    into_sink = final[nxt]
-    q_src = np.repeat(np.arange(Q)[:, None], nxt.shape[1], axis=1)
-    stepped = np.where(into_sink, 2 * q_src + 1, 2 * nxt)
-    table = np.repeat(stepped, 2, axis=0)  # flag does not affect the next step
-    init = stepped[dfa.initial]
+        return _Monitor(dfa, Q, final, np.zeros(Q, dtype=bool), False, dfa.initial, final)
     violating = np.zeros(2 * Q, dtype=bool)
     violating[1::2] = True
-    return _Monitor(dfa, table, init, 2 * Q, violating, np.zeros(2 * Q, dtype=bool))
+    return _Monitor(dfa, 2 * Q, violating, np.zeros(2 * Q, dtype=bool), True, 2 * dfa.initial, final)
 
 
 @dataclass(eq=False)
@@ -343,7 +363,7 @@ class Product:
 def _first_codes(monitors: list[_Monitor], radix: np.ndarray, pos: dict[str, int], masks: np.ndarray) -> np.ndarray:
     code = np.zeros(masks.shape, dtype=np.int64)
     for m, r in zip(monitors, radix):
-        code += m.init_table[_local_letters(masks, m.dfa.aps, pos)] * r
+        code += m.step(np.full(masks.shape, m.initial_local, dtype=np.int64), masks, pos) * r
     return code
 
 
@@ -354,8 +374,54 @@ def _step_codes(monitors: list[_Monitor], radix: np.ndarray, pos: dict[str, int]
     for m, r in zip(monitors, radix):
         d = rest % m.size
         rest //= m.size
-        out += m.table[d, _local_letters(masks, m.dfa.aps, pos)] * r
+        out += m.step(d, masks, pos) * r
     return out
+
+
+_TABLE_LIMIT = 1 << 24  # most entries of a monitor's table over the world's distinct labels
+_GRID_LIMIT = 1 << 20  # most entries of the joint (automaton code, label) step table
+
+
+class _Stepper:
+    """Automaton steps of the product, evaluated once per distinct world label.
+
+    The composed world carries few distinct labels (sets of atoms true in a state), so each
+    monitor's guards are evaluated against each distinct label once (a table over local states
+    and labels) and, when small, the tables are joined into one over (code, label). Without
+    labels for all world states (a huge world) the guards are evaluated on every successor.
+    """
+
+    def __init__(self, world: ComposedMDP, monitors: list[_Monitor], radix: np.ndarray,
+                 pos: dict[str, int], ncode: int):
+        self.monitors, self.radix, self.pos, self.ncode = monitors, radix, pos, ncode
+        self.label_id = self.tables = self.grid = None
+        if world.num_states > 2**22:
+            return
+        uniq, inv = np.unique(world.letter_masks(np.arange(world.num_states)), return_inverse=True)
+        if any(m.size * uniq.size > _TABLE_LIMIT for m in monitors):
+            return
+        self.label_id = inv.reshape(-1).astype(np.int64)
+        self.tables = [m.table(uniq, pos) for m in monitors]
+        if ncode * uniq.size <= _GRID_LIMIT:
+            code = np.arange(ncode, dtype=np.int64)
+            grid = np.zeros((ncode, uniq.size), dtype=np.int64)
+            for m, t, r in zip(monitors, self.tables, radix):
+                grid += t[(code // r) % m.size] * r
+            self.grid = grid
+
+    def __call__(self, codes: np.ndarray, succ: np.ndarray, world: ComposedMDP) -> np.ndarray:
+        """Automaton codes after entering world states ``succ`` from codes ``codes``."""
+        if self.label_id is None:
+            return _step_codes(self.monitors, self.radix, self.pos, codes, world.letter_masks(succ))
+        lab = self.label_id[succ]
+        if self.grid is not None:
+            return self.grid[codes, lab]
+        out = np.zeros(codes.shape, dtype=np.int64)
+        rest = codes.copy()
+        for m, t, r in zip(self.monitors, self.tables, self.radix):
+            out += t[rest % m.size, lab] * r
+            rest //= m.size
+        return out
 
 
 class _KeyIndex:
@@ -616,12 +682,7 @@ def _explore(
     """
     keys_layers = [frontier]
     A = world.num_actions
-    # letter of every composed state and automaton step per (code, letter), when small enough
-    letters = world.letter_masks(np.arange(world.num_states)) if world.num_states <= 2**22 else None
-    step = None
-    if ncode << len(world.aps) <= 2**16:
-        grid = np.arange(ncode << len(world.aps), dtype=np.int64)
-        step = _step_codes(monitors, radix, pos, grid >> len(world.aps), grid & ((1 << len(world.aps)) - 1))
+    step = _Stepper(world, monitors, radix, pos, ncode)
     world_rows = _world_rows(world)
     # rows come out in (state, action) order, so the CSR arrays are filled layer by layer
     counts, cols, probs = [], [], []
@@ -632,11 +693,7 @@ def _explore(
             src, act, succ, prob = _gather(world_rows, A, wflat)
         else:
             src, act, succ, prob = _expand(world, wflat)
-        masks = letters[succ] if letters is not None else world.letter_masks(succ)
-        if step is not None:
-            new_codes = step[(codes[src] << len(world.aps)) | masks]
-        else:
-            new_codes = _step_codes(monitors, radix, pos, codes[src], masks)
+        new_codes = step(codes[src], succ, world)
         succ_key = succ * ncode + new_codes
         col = index(succ_key)
         miss = col < 0

@@ -28,7 +28,7 @@ class Monitor:
     def read(self, labels: frozenset[str]) -> None:
         letter = self.dfa.letter(labels)
         src = self.dfa.initial if self.q is None else self.q
-        nxt = int(self.dfa.delta[src, letter])
+        nxt = self.dfa.step(src, letter)
         if self.rule and self.final[nxt]:
             self.flag = True  # the letter would enter the violating sink: count it, ignore it
             self.q = src
