@@ -366,28 +366,38 @@ def reproduce(out: str, quick: bool, only: tuple[str, ...], no_progress: bool) -
               help="Only instances of at most N product states (the suite goes up to 10^6).")
 @click.option("--out", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Also write the JSON record to FILE.")
-@click.option("--only", "only", multiple=True, metavar="NAME", help="Run only this instance (repeatable).")
+@click.option("--only", "only", multiple=True, metavar="NAME",
+              help="Run only this instance or family (paper, scale, strip; repeatable).")
 @click.option("--highs-budget", type=float, default=60.0, show_default=True,
               help="Seconds the textbook HiGHS LP may take per instance (larger ones of the family are skipped).")
+@click.option("--storm-budget", type=float, default=60.0, show_default=True,
+              help="Seconds Storm may take per instance, DRN write and parse included (larger ones are skipped).")
+@click.option("--instance-budget", type=float, default=600.0, show_default=True,
+              help="Seconds the fast path's measurements may take per instance.")
 @click.option("--no-baselines", is_flag=True, help="Skip the textbook LP and Storm.")
 @click.option("--repeat", type=int, default=3, show_default=True, help="Cold solves per instance (median).")
+@click.option("--replans", type=int, default=100, show_default=True,
+              help="Replans along the closed loop per instance (3 above 2*10^5 states).")
 def bench(as_json: bool, max_states: int | None, out: str | None, only: tuple[str, ...], highs_budget: float,
-          no_baselines: bool, repeat: int) -> None:
+          storm_budget: float, instance_budget: float, no_baselines: bool, repeat: int, replans: int) -> None:
     """Time the exact fast path (method="fast") against the textbook LP and Storm.
 
     Instances: the paper's sizes (grid x traffic light x automata, about 720 / 1440 / 2880
-    product states) and a scaling family with an oncoming vehicle (10^3 to 10^6 states). Each
-    instance runs in its own process (peak RSS per instance); see docs/performance.md.
+    product states), a scaling family with an oncoming vehicle (10^3 to 10^6 states) and a
+    long-horizon strip (40 x H grid x light, gamma 0.99, 10^4 to 10^6 states). Each instance
+    runs in its own process (peak RSS per instance); see docs/performance.md.
 
     \b
     Example:
       riskltl bench --max-states 3000
+      riskltl bench --only paper-2880 --only strip --storm-budget 900
       riskltl bench --json --out bench.json
     """
     from riskltl.experiments.benchmark import format_table, run_suite
 
-    res = run_suite(max_states=max_states, highs_budget_s=highs_budget, storm=not no_baselines,
-                    highs=not no_baselines, repeat=repeat, names=only,
+    res = run_suite(max_states=max_states, highs_budget_s=highs_budget, storm_budget_s=storm_budget,
+                    instance_budget_s=instance_budget, storm=not no_baselines,
+                    highs=not no_baselines, repeat=repeat, replans=replans, names=only,
                     progress=None if as_json else (lambda line: click.echo(line, err=True)))
     if out:
         with open(out, "w", encoding="utf-8") as f:

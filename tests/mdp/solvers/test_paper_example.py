@@ -155,7 +155,10 @@ def test_solve_without_method_equals_the_cli(prod, tmp_path, suffix):
     save_model(str(path), prod)
     for kw, args in (({"r_th": 1.0}, ["--r-th", "1.0"]),
                      (PAPER_LP, ["--r-soft", "0.8", "--r-hard", "5.0", "--K", "0.5"])):
-        res = riskltl.solve(prod, gamma=GAMMA, **kw)
+        # a fresh product, solved cold as the CLI does: the module's product carries the vertices
+        # of earlier tests, and where optimal policies tie (equal V and R everywhere) the one
+        # policy iteration settles on depends on its warm start
+        res = riskltl.solve(paper_product(), gamma=GAMMA, **kw)
         r = CliRunner().invoke(cli, ["solve", str(path), "--gamma", str(GAMMA), *args, "--json"])
         assert r.exit_code == 0, r.output
         d = json.loads(r.output)

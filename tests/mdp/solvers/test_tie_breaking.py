@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).parent / "fast"))
 from fast_cases import grid_product, random_explicit, random_world_product, thresholds  # noqa: E402
 
 from reference import brute_force_cmdp, deterministic_policies  # noqa: E402
-from riskltl.mdp.solvers import gurobi, lp, synthesis  # noqa: E402
+from riskltl.mdp.solvers import gurobi, lp  # noqa: E402
 from riskltl.mdp.solvers.evaluation import evaluate_policy  # noqa: E402
 from riskltl.mdp.solvers.synthesis import solve  # noqa: E402
 
@@ -29,7 +29,9 @@ def _same_as_fast(prod, gamma, z0, kw, method):
     assert got.value - K * got.slack == pytest.approx(fast.value - K * fast.slack, abs=TOL_V)
     assert got.value == pytest.approx(fast.value, abs=TOL_V)
     assert got.risk == pytest.approx(fast.risk, abs=TOL_R)
-    assert got.min_risk == pytest.approx(fast.min_risk, abs=1e-12)
+    # both are exact least risks; policies whose R differs by less than the switching
+    # tolerance (1e-12 of the risk scale) tie, and either may be returned
+    assert got.min_risk == pytest.approx(fast.min_risk, abs=1e-10)
     if "r_s" in kw:
         assert got.slack == max(0.0, got.risk - kw["r_s"]) or got.status == "infeasible"
     ev = evaluate_policy(prod, got.policy, gamma, initial=z0)
@@ -111,7 +113,7 @@ def test_non_binding_threshold_is_not_needlessly_risky(method, monkeypatch):
     if method == "highs":
         monkeypatch.setattr(lp, "solve_lp_highs", functools.partial(lp.solve_lp_highs, tie_break=False))
     else:
-        monkeypatch.setattr(synthesis, "solve_lp_gurobi", functools.partial(gurobi.solve_lp_gurobi, tie_break=False))
+        monkeypatch.setattr(gurobi, "solve_lp_gurobi", functools.partial(gurobi.solve_lp_gurobi, tie_break=False))
     one = solve(prod, gamma=gamma, r_th=1e3, method=method)
     assert one.value == pytest.approx(fast.value, abs=1e-8)
     assert one.risk > fast.risk + 0.1  # e.g. 2.91 against 1.51 with HiGHS

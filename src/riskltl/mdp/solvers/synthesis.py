@@ -45,8 +45,6 @@ from riskltl.errors import ModelError
 from riskltl.mdp.product import Product
 from riskltl.mdp.solvers.checks import _check_gamma
 from riskltl.mdp.solvers.fast.api import solve_fast
-from riskltl.mdp.solvers.gurobi import solve_lp_gurobi
-from riskltl.mdp.solvers.lp import solve_textbook
 from riskltl.mdp.solvers.result import SynthesisResult
 
 __all__ = ["solve", "METHODS"]
@@ -121,5 +119,10 @@ def solve(
         params = {"r_s": r_s, "r_h": r_h, "K": K}
     if method == "fast":  # exact Lagrangian / parametric policy iteration (riskltl.mdp.solvers.fast)
         return solve_fast(product, gamma, r_th=r_th, r_s=r_s, r_h=r_h, K=K, initial=z0)
+    # the LP paths are imported here: the default fast path then does not import
+    # scipy.sparse.linalg and csgraph (a sixth of ``riskltl solve``'s start-up)
+    from riskltl.mdp.solvers.gurobi import solve_lp_gurobi
+    from riskltl.mdp.solvers.lp import solve_textbook
+
     backend = solve_lp_gurobi if method == "gurobi" else None
     return solve_textbook(product, gamma, z0, soft, bound, params, method, backend)

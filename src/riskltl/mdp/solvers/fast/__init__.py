@@ -1,6 +1,7 @@
 """The exact fast path (``method="fast"``): synthesis by Lagrangian duality and parametric policy
 iteration. This package re-exports its public names; each module owns one step:
 :mod:`~riskltl.mdp.solvers.fast.linear` (sparse LU, block-triangular),
+:mod:`~riskltl.mdp.solvers.fast.lowrank` (low-rank updates of a policy's LU),
 :mod:`~riskltl.mdp.solvers.fast.graph` (the state graph),
 :mod:`~riskltl.mdp.solvers.fast.policy_iteration` (one vertex),
 :mod:`~riskltl.mdp.solvers.fast.decomposition` (fixed and variable states),
@@ -24,7 +25,8 @@ once*, so each such policy (a :class:`Vertex`) serves every initial state. The f
 
 * solves ``W_λ`` exactly for a given ``λ`` by policy iteration with sparse LU factorisations
   (SuperLU, block-triangular over the strongly connected components of the product when that
-  pays), lexicographically: among the ``λ``-optimal policies it takes the one with the least
+  pays; a policy that differs from a factored one in a few states by a low-rank update of its
+  LU), lexicographically: among the ``λ``-optimal policies it takes the one with the least
   ``R`` (the policy optimal at ``λ+``; at ``λ = ∞`` the least-risk policy with the largest
   ``V``);
 * records for every vertex the whole interval ``[lo, hi]`` of multipliers on which it is
@@ -36,7 +38,8 @@ once*, so each such policy (a :class:`Vertex`) serves every initial state. The f
   finitely many vertices; it also stops as soon as a computed vertex certifies a duality gap
   of at most ``gap_tol`` (default 1e-9, 0 for the exact breakpoint). The first upper bracket
   comes from probes along the chord with the do-nothing line ``V = R = 0``, and the
-  least-risk vertex (``min_risk``) is computed last, warm-started from the largest multiplier;
+  least-risk vertex (``min_risk``) is computed only where no vertex proves feasibility (else on
+  first access of the result's ``min_risk``), warm-started from the largest multiplier;
 * mixes the two vertices adjacent at ``λ*`` with the weight that makes ``R = r`` exactly,
   as occupation measures ``β = θ β_lo + (1 − θ) β_hi`` and as the stationary policy
   ``π(z, a) = β(z, a)/β(z)`` (eq. oc_policy), which generates ``β``;

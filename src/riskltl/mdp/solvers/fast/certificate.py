@@ -10,8 +10,10 @@ import math
 import numpy as np
 
 from riskltl.mdp.solvers.fast.decomposition import Decomposition
-from riskltl.mdp.solvers.fast.policy_iteration import _EPS
+from riskltl.mdp.solvers.fast.policy_iteration import _EPS, _EPS_INTERVAL, _tols
 from riskltl.mdp.solvers.fast.result import Vertex
+
+_EXACT_ABOVE = 1e-11  # residual(exact=True) recomputes the advantages only where the cheap bound exceeds this
 
 
 def fixed_err(dec: Decomposition, lam: float) -> float:
@@ -49,16 +51,24 @@ def advantage_grid(dec: Decomposition, v: Vertex) -> tuple[np.ndarray, np.ndarra
     return lams, vals
 
 
-def residual(dec: Decomposition, v: Vertex, lam: float) -> float:
+def residual(dec: Decomposition, v: Vertex, lam: float, exact: bool = False) -> float:
     """Upper bound on ``W*_λ − W^v_λ`` (any state) for ``λ`` in ``v``'s interval.
 
     ``(max advantage + evaluation error)/(1 − γ)``; the advantage is computed exactly from
-    the stored Q-values on small models, else bounded by the optimality tolerance.
+    the stored Q-values on small models (``exact``: always so; else interpolated on the
+    vertex's advantage grid where it has one), else bounded by the optimality tolerance.
     """
     lamf = 0.0 if math.isinf(lam) else lam
     ev = v.residual_v + lamf * v.residual_r
     run = v.run
     grid = v.adv_grid
+    if exact:
+        cheap = residual(dec, v, lam)
+        if cheap <= _EXACT_ABOVE or run.q is None or math.isinf(lam) or not dec.sub.n:
+            return cheap
+        alpha, rho = alpha_rho(dec, v)
+        bell = max(float((alpha - lam * rho).max()), 0.0)
+        return min(cheap, (bell + ev + fixed_err(dec, lam)) / (1.0 - dec.gamma))
     if grid is not None and grid[0][0] <= lam <= grid[0][-1]:
         xs, ys = grid
         j = min(int(np.searchsorted(xs, lam, side="right")), xs.size - 1)
@@ -74,7 +84,11 @@ def residual(dec: Decomposition, v: Vertex, lam: float) -> float:
         # on the interval the advantages are below the switching tolerance; outside it they
         # grow at most by |ρ| ≤ s_R per unit of λ
         out = max(0.0, v.lo - lamf, lamf - v.hi) if not math.isinf(lam) else 0.0
-        bell = _EPS * (dec.sV + lamf * dec.sR) + out * dec.sR
+        # the switching tolerance at the vertex's own multiplier (_tols grows with λ), or the
+        # interval test's, whichever is larger, plus the drift outside the interval
+        lam_t = max(lamf, v.lam) if math.isfinite(v.lam) else lamf
+        tol = max(_tols(lam_t, dec.sV, dec.sR, dec.gamma)[0], _EPS_INTERVAL * (dec.sV + lam_t * dec.sR))
+        bell = (tol if not math.isinf(lam) else _EPS * (dec.sV + lamf * dec.sR)) + out * dec.sR
     return (bell + ev + fixed_err(dec, lam)) / (1.0 - dec.gamma)
 
 
@@ -102,7 +116,12 @@ def residual_vec(dec: Decomposition, vertices: list[Vertex], cv: np.ndarray, lx:
     lamf = np.where(np.isfinite(lx), lx, 0.0)
     out = np.maximum(0.0, np.maximum(lo - lamf, np.where(np.isfinite(hi), lamf - hi, 0.0)))
     fixed = np.array([fixed_err(dec, x) for x in lamf]) if dec.run_f is not None else 0.0
-    return (_EPS * (dec.sV + lamf * dec.sR) + out * dec.sR + rv + lamf * rr + fixed) / (1.0 - dec.gamma)
+    vl = np.array([v.lam if math.isfinite(v.lam) else 0.0 for v in vertices])[cv]
+    lam_t = np.maximum(lamf, vl)
+    tol = np.array([_tols(float(x), dec.sV, dec.sR, dec.gamma)[0] for x in lam_t])
+    tol = np.maximum(tol, _EPS_INTERVAL * (dec.sV + lam_t * dec.sR))
+    tol = np.where(np.isfinite(lx), tol, _EPS * (dec.sV + lamf * dec.sR))
+    return (tol + out * dec.sR + rv + lamf * rr + fixed) / (1.0 - dec.gamma)
 
 
 def dual_bound(dec: Decomposition, cert: Vertex, z0: int, lam: float, r: float,
@@ -128,7 +147,7 @@ def dual_bound(dec: Decomposition, cert: Vertex, z0: int, lam: float, r: float,
             extra = mu * r
         else:
             extra = mu * soft[0] + max(0.0, mu - soft[2]) * (soft[1] - soft[0])
-        d = V0 - mu * R0 + extra + residual(dec, cert, mu)
+        d = V0 - mu * R0 + extra + residual(dec, cert, mu, exact=True)
         if d < best[0]:
             best = (d, mu)
     return best

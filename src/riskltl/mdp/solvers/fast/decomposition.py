@@ -48,9 +48,11 @@ class Decomposition:
         self.sV = 1.0 / (1.0 - g)
         cmax = float(self.cost.max()) if N else 0.0
         self.sR = (cmax if cmax > 0 else 1.0) / (1.0 - g)
-        # approximate evaluations: γ^m ≈ 0.17 (8 sweeps at γ = 0.8); off for γ near 1
+        # approximate evaluations: γ^m ≈ 0.17 (8 sweeps at γ = 0.8), at most 20 sweeps (γ near 1:
+        # 20 sweeps cost about a tenth of an exact evaluation at 10⁵ states and cut the LUs
+        # of a long-horizon strip from 35 to 5)
         m = max(1, math.ceil(math.log(0.17) / math.log(g)))
-        self.sweeps = m if m <= 60 else 0
+        self.sweeps = min(m, 20)
         self._heur: _Run | None = None
         if N * A >= 50_000:
             _limit_heap_growth()

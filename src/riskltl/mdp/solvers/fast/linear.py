@@ -10,13 +10,16 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
-from scipy.sparse import csgraph
 
 from riskltl.mdp.solvers.fast.graph import _topological_labels
+from riskltl.mdp.solvers.fast.lowrank import ColumnCache, LowRankFactor
 
 _BLOCK_MIN_STATES = 20_000  # below this, one LU of the whole system
 _GROUP_MIN_STATES = 1_500  # strongly connected components are merged into groups this large
+_GATHER_MAX_NNZ = 200_000  # policy rows gathered by numpy up to this many entries of T, then by SciPy
+_SCIPY_RESTRICT_NNZ = 2_000_000  # _restrict by SciPy's fancy indexing up to this many entries
+_DENSE_MAX_STATES = 64  # LU by a dense inverse up to this many states
+_NATURAL_FILL = 20.0  # natural column order while its LU fill is at most this times nnz(M)
 
 
 _HEAP_LIMITED = False
@@ -46,6 +49,25 @@ def _limit_heap_growth() -> None:
         pass
 
 
+class _DenseLU:
+    """SuperLU's interface (``solve(B, trans)``, ``nnz``) for a tiny matrix, by its dense inverse:
+    a solve of a model of a few dozen states then needs neither SuperLU nor the import of
+    ``scipy.sparse.linalg`` (about a sixth of ``riskltl solve``'s start-up)."""
+
+    def __init__(self, A: sp.csc_array):
+        self.inv = np.linalg.inv(A.toarray())
+        self.nnz = int(self.inv.size)
+
+    def solve(self, B: np.ndarray, trans: str = "N") -> np.ndarray:
+        return (self.inv.T if trans == "T" else self.inv) @ B
+
+
+def _splu_colamd(A: sp.csc_array) -> Any:
+    import scipy.sparse.linalg as spla
+
+    return spla.splu(A)
+
+
 class _Factor:
     """LU factors of ``M = I − γ P_π`` (one deterministic policy) on a :class:`_Sub` problem.
 
@@ -57,11 +79,13 @@ class _Factor:
     """
 
     def __init__(self, lus: list[Any], offs: list[sp.csr_array | None], acts: list[np.ndarray] | None,
-                 sub: "_Sub"):
+                 sub: "_Sub", act: np.ndarray | None = None):
         self.lus = lus
         self.offs = offs
         self.acts = acts
         self.sub = sub
+        self.act = act  # the policy (one LU only: the base of low-rank updates)
+        self.columns: ColumnCache | None = None
         self.nnz = int(sum(lu.nnz for lu in lus))
 
     def solve(self, B: np.ndarray) -> np.ndarray:
@@ -79,6 +103,12 @@ class _Factor:
                 rhs = rhs - O @ X[:s]
             X[s:e] = lu.solve(np.ascontiguousarray(rhs), trans="T")
         return X[sub.pos]
+
+    def diag(self, i: int) -> float:
+        """``(M⁻¹)_ii``: the discounted visits of state ``i`` from ``i`` (one solve)."""
+        e = np.zeros(self.sub.n)
+        e[i] = 1.0
+        return float(self.solve(e)[i])
 
     def solve_t(self, b: np.ndarray) -> np.ndarray:
         sub = self.sub
@@ -114,8 +144,11 @@ class _Sub:
         self.avail = avail
         self.gamma = gamma
         self.rhs0 = np.column_stack([goal, cost])
+        self.unavail = np.flatnonzero(~avail.ravel())  # flat (n·A) indices of unavailable pairs
         self.ar = np.arange(self.n)
-        self.evaluations = 0
+        self.evaluations = 0  # sparse LU factorisations
+        self.updates = 0  # low-rank updates of a factor instead of a new LU
+        self.permc: str | None = None  # SuperLU column order (chosen on the first LU)
         self.order: np.ndarray | None = None  # states in topological block order (sinks first)
         self.pos: np.ndarray | None = None  # inverse of order
         self.groups: np.ndarray | None = None  # block boundaries in that order
@@ -132,6 +165,10 @@ class _Sub:
         """Groups of strongly connected components in topological order, sinks first."""
         n = self.n
         U = self.union_graph()
+        from scipy.sparse import (
+            csgraph,  # here: it imports scipy.sparse.linalg (start-up cost)
+        )
+
         ncomp, lab = csgraph.connected_components(U, directed=True, connection="strong")
         if ncomp < 2:
             return
@@ -174,9 +211,24 @@ class _Sub:
             Y += self.off
         return Y
 
+    def policy_matrix(self, act: np.ndarray) -> sp.csr_array:
+        """``P_act``: the rows of ``T`` the policy ``act`` selects, as an ``(n, n)`` CSR array
+        (gathered directly: SciPy's fancy row indexing costs more than the sweeps at 10³ states)."""
+        T = self.T
+        rows = self.rows(act)
+        if T.nnz > _GATHER_MAX_NNZ:  # SciPy's C++ row gather wins once the fixed costs are small
+            return sp.csr_array(T[rows])
+        st = T.indptr[rows].astype(np.int64)
+        ln = T.indptr[rows + 1].astype(np.int64) - st
+        ptr = np.zeros(rows.size + 1, dtype=np.int64)
+        np.cumsum(ln, out=ptr[1:])
+        idx = np.repeat(st - ptr[:-1], ln) + np.arange(int(ptr[-1]), dtype=np.int64)
+        it = T.indices.dtype
+        return sp.csr_array((T.data[idx], T.indices[idx], ptr.astype(it)), shape=(self.n, T.shape[1]))
+
     def sweep(self, act: np.ndarray, X: np.ndarray, m: int) -> np.ndarray:
         """``m`` steps of ``X ← rhs + γ P_act X`` (an approximate policy evaluation)."""
-        P = self.T[self.rows(act)]
+        P = self.policy_matrix(act)
         B = self.rhs(act)
         g = self.gamma
         for _ in range(m):
@@ -209,15 +261,59 @@ class _Sub:
         dat[isdiag] = 1.0
         return dat, cols, ptr
 
-    def factor(self, act: np.ndarray, prev: _Factor | None = None) -> _Factor:
-        self.evaluations += 1
+    def _update(self, prev: Any, act: np.ndarray) -> LowRankFactor | _Factor | None:
+        """``prev``'s base LU updated to ``act`` (Woodbury), or ``None`` when a new LU is cheaper."""
+        base = prev.base if isinstance(prev, LowRankFactor) else prev
+        if base is None or base.sub is not self or base.act is None:
+            return None
+        zs = np.flatnonzero(act != base.act)
+        if zs.size == 0:
+            return base
+        if base.columns is None:
+            base.columns = ColumnCache(base, self.n)
+        Z = base.columns.columns(zs)
+        if Z is None:
+            return None
+        T, A = self.T, self.A
+        # M[zs] − M_base[zs] = −γ (P_act[zs] − P_base[zs]) (the identity rows cancel)
+        D = (T[zs * A + base.act[zs]] - T[zs * A + act[zs]]) * self.gamma
+        self.updates += 1
+        return LowRankFactor(base, zs, sp.csr_array(D), Z, act.copy())
+
+    def _splu(self, M: sp.csc_array) -> Any:
+        """SuperLU of ``M`` in this problem's column order: the natural one (the product's states
+        are numbered by BFS layers, so its fill is low: 0.3–0.7× COLAMD's at 300–5 000 states,
+        without COLAMD's ordering cost), unless its fill exceeds :data:`_NATURAL_FILL` times
+        ``nnz(M)``: then COLAMD, from then on."""
+        if M.shape[0] <= _DENSE_MAX_STATES:
+            return _DenseLU(M)
+        import scipy.sparse.linalg as spla  # here: a small model's solve does not import it
+
+        if self.permc is None:
+            lu = spla.splu(M, permc_spec="NATURAL")
+            if lu.nnz <= _NATURAL_FILL * M.nnz:
+                self.permc = "NATURAL"
+                return lu
+            self.permc = "COLAMD"
+        return spla.splu(M, permc_spec=self.permc)
+
+    def factor(self, act: np.ndarray, prev: Any = None, P: sp.csr_array | None = None) -> _Factor | LowRankFactor:
+        """LU factors of ``I − γ P_act`` (a low-rank update of ``prev``'s when that is cheaper);
+        ``P``: ``P_act`` if the caller has it."""
         n = self.n
         if self.groups is None:
-            dat, cols, ptr = self._m_rows(self.ar, act, perm=False)
-            idx = np.int32 if ptr[-1] < 2**31 else np.int64
+            if prev is not None:
+                up = self._update(prev, act)
+                if up is not None:
+                    return up
+            self.evaluations += 1
+            if P is None:
+                P = self.policy_matrix(act)
+            M = sp.csr_array(sp.eye_array(n, format="csr") - self.gamma * P)
             # CSR of M = CSC of Mᵀ: SuperLU factors Mᵀ; solves with M use trans="T"
-            lu = spla.splu(sp.csc_array((dat, cols.astype(idx), ptr.astype(idx)), shape=(n, n)))
-            return _Factor([lu], [None], None, self)
+            lu = self._splu(sp.csc_array((M.data, M.indices, M.indptr), shape=(n, n)))
+            return _Factor([lu], [None], None, self, act.copy())
+        self.evaluations += 1
         G, order = self.groups, self.order
         assert order is not None
         lus: list[Any] = []
@@ -239,7 +335,7 @@ class _Sub:
             pd = np.zeros(e - s + 1, dtype=np.int64)
             np.cumsum(np.bincount(row[ind], minlength=e - s), out=pd[1:])
             m = e - s
-            lus.append(spla.splu(sp.csc_array((dat[ind], (cols[ind] - s).astype(np.int32), pd.astype(np.int32)),
+            lus.append(_splu_colamd(sp.csc_array((dat[ind], (cols[ind] - s).astype(np.int32), pd.astype(np.int32)),
                                               shape=(m, m))))
             off = ~ind
             if s > 0 and off.any():
@@ -251,13 +347,17 @@ class _Sub:
             acts.append(ag.copy())
         return _Factor(lus, offs, acts, self)
 
-    def evaluate(self, act: np.ndarray, prev: _Factor | None = None):
-        """Exact ``(V, R, factor, ‖res_V‖∞, ‖res_R‖∞)`` of the deterministic policy ``act``."""
-        fac = self.factor(act, prev)
+    def evaluate(self, act: np.ndarray, prev: Any = None):
+        """Exact ``(V, R, factor, ‖res_V‖∞, ‖res_R‖∞)`` of the deterministic policy ``act``
+        (one step of iterative refinement when the residual exceeds 1e-13 of the scale)."""
+        P = self.policy_matrix(act)
+        fac = self.factor(act, prev, P)
         B = self.rhs(act)
         X = fac.solve(B)
-        P = self.T[self.rows(act)]
         res = B - (X - self.gamma * (P @ X))
+        if self.n and float(np.abs(res).max()) > 1e-13 * max(1.0, float(np.abs(B).max())):
+            X = X + fac.solve(res)
+            res = B - (X - self.gamma * (P @ X))
         rv = float(np.abs(res[:, 0]).max()) if self.n else 0.0
         rr = float(np.abs(res[:, 1]).max()) if self.n else 0.0
         return np.ascontiguousarray(X[:, 0]), np.ascontiguousarray(X[:, 1]), fac, rv, rr
@@ -266,7 +366,12 @@ class _Sub:
 def _restrict(T: sp.csr_array, states: np.ndarray, A: int, pos_in: np.ndarray,
               pos_out: np.ndarray | None = None) -> tuple[sp.csr_array, sp.csr_array | None]:
     """Rows of ``states`` (all actions); columns split into those with ``pos_in ≥ 0`` (re-indexed)
-    and, if given, those with ``pos_out ≥ 0``. Done in chunks of rows (bounded extra memory)."""
+    and, if given, those with ``pos_out ≥ 0``. Done in chunks of rows (bounded extra memory);
+    small matrices by SciPy's indexing (faster there, and its copies are small)."""
+    if T.nnz <= _SCIPY_RESTRICT_NNZ:
+        R = T[(states[:, None] * A + np.arange(A)[None, :]).ravel()]
+        Tin = sp.csr_array(R[:, np.flatnonzero(pos_in >= 0)])
+        return Tin, (sp.csr_array(R[:, np.flatnonzero(pos_out >= 0)]) if pos_out is not None else None)
     pin32 = pos_in.astype(np.int32)
     pout32 = pos_out.astype(np.int32) if pos_out is not None else None
     nrow = states.size * A

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
+from riskltl.mdp.solvers.fast.lowrank import diagonal_pair
 from riskltl.mdp.solvers.fast.result import Vertex
 from riskltl.mdp.solvers.fast.vertices import VertexSet
 
@@ -79,8 +80,12 @@ def _first_action(vs: VertexSet, z0: int, vl: Vertex, vh: Vertex, theta: float, 
     if vl is vh or a1 == a2:
         return {a1: 1.0}
     i = z0 if dec.vi is None else int(np.searchsorted(dec.vi, z0))
-    b1 = theta * _beta_var(vs, vl, z0, cache)[i]
-    b2 = (1.0 - theta) * _beta_var(vs, vh, z0, cache)[i]
+    if dec.vi is not None and dec.fixed[z0]:
+        return {a1: 1.0} if theta > 0 else {a2: 1.0}
+    # β_v(z0) at z0 itself is the diagonal entry (I − γP_v)⁻¹[z0, z0]: one solve per vertex
+    d1, d2 = diagonal_pair(vs.factor(vl), vs.factor(vh), i)
+    b1 = theta * max(d1, 0.0)
+    b2 = (1.0 - theta) * max(d2, 0.0)
     out = {a1: b1 / (b1 + b2), a2: b2 / (b1 + b2)}
     return {a: p for a, p in out.items() if p > 0}
 

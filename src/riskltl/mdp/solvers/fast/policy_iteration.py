@@ -11,10 +11,14 @@ import numpy as np
 
 from riskltl.errors import SolverError
 from riskltl.mdp.solvers.fast.linear import _Factor, _Sub
+from riskltl.mdp.solvers.fast.lowrank import MAX_NEW_COLUMNS
 
 _EPS = 1e-12  # switching / optimality tolerance, relative to the value scales
 _EPS_INTERVAL = 1e-14  # optimality intervals of vertices (see _interval)
+_BELL_TARGET = 1e-10  # phase-1 tolerance at most this × (1 − γ) (see _tols)
+_EPS_FLOOR = 2e-15  # ... and at least this × the value scale
 _MAX_PI_ITERATIONS = 10_000
+_CHEAP_SWITCHES = MAX_NEW_COLUMNS  # at most this many switches: exact (low-rank) evaluation
 
 
 @dataclass(eq=False)
@@ -34,10 +38,19 @@ class _Run:
     it: int = 0
 
 
-def _tols(lam: float, sV: float, sR: float) -> tuple[float, float]:
+def _tols(lam: float, sV: float, sR: float, gamma: float = 0.0) -> tuple[float, float]:
+    """Switching tolerances of the two phases.
+
+    Relative to the value scales (``_EPS``), but for phase 1 at most ``_BELL_TARGET·(1 − γ)``:
+    the advantages left below it bound the certificate's Bellman term by ``_BELL_TARGET``, so a
+    vertex certifies a gap of 1e-9 also where ``1/(1 − γ)`` is large (γ = 0.99); never below
+    ``_EPS_FLOOR`` of the scales (rounding of the Q-values).
+    """
     if math.isinf(lam):
         return _EPS * sR, _EPS * sV
-    return _EPS * (sV + lam * sR), _EPS * sR
+    scale = sV + lam * sR
+    tol1 = max(min(_EPS * scale, _BELL_TARGET * (1.0 - gamma)), _EPS_FLOOR * scale)
+    return tol1, _EPS * sR
 
 
 def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, sweeps: int,
@@ -54,7 +67,7 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
     """
     n, A = sub.n, sub.A
     inf = math.isinf(lam)
-    tol1, tol2 = _tols(lam, sV, sR)
+    tol1, tol2 = _tols(lam, sV, sR, sub.gamma)
     ar = sub.ar
     g = sub.gamma
     # phase-1 reward and offsets: w = 1_G − λc (or −c)
@@ -75,7 +88,7 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
         if offw is not None:
             y += offw
         Q = w[:, None] + g * y.reshape(n, A)
-        Q[~sub.avail] = -np.inf
+        Q.ravel()[sub.unavail] = -np.inf
         return Q
 
     def exact_eval(a: np.ndarray):
@@ -100,10 +113,14 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
             exact = True
             continue
         act = np.where(sw, np.argmax(Q, axis=1), act)
-        if approx_left > 0:
+        # few switches from a factored policy: an exact evaluation by a low-rank update of its
+        # LU is about as cheap as the sweeps and saves the steps they would not settle
+        cheap = last is not None and sub.groups is None and int(sw.sum()) <= _CHEAP_SWITCHES
+        if approx_left > 0 and not cheap:
             approx_left -= 1
-            Pw = T[sub.rows(act)]
-            b = w + (g * offw[sub.rows(act)] if offw is not None else 0.0)
+            rows = sub.rows(act)
+            Pw = sub.policy_matrix(act)
+            b = w + (g * offw[rows] if offw is not None else 0.0)
             for _ in range(sweeps):
                 W = b + g * (Pw @ W)
             exact, fac = False, None

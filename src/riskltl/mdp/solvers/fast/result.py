@@ -77,6 +77,10 @@ class LagrangianResult(SynthesisResult):
         Multipliers of the two mixed vertices (equal for a deterministic answer).
     risk_lower_bound
         A certified lower bound on the least achievable risk (proves infeasibility).
+    min_risk
+        As in the base class; when a vertex with ``R(z0) ≤ r`` already proves feasibility, the
+        least-risk vertex (and with it ``min_risk`` and ``risk_lower_bound``) is computed on
+        first access only, so a feasible solve does not pay for it.
     new_vertices, evaluations
         Vertices and LU factorisations this call had to compute (0 on a cached replan).
     """
@@ -93,6 +97,16 @@ class LagrangianResult(SynthesisResult):
     evaluations: int = 0
     _build: Any = field(default=None, repr=False)  # () -> (occupation, policy), run on first access
     _first: Any = field(default=None, repr=False)  # () -> π(z0, ·) without building the matrices
+    _least: Any = field(default=None, repr=False)  # () -> (min_risk, risk_lower_bound), run on first access
+
+    # ``min_risk`` and ``risk_lower_bound`` need the least-risk vertex, which a feasible solve
+    # does not: computed on first access
+    def _lazy_least(self, key: str) -> float:
+        d = self.__dict__
+        if d.get(key) is None and d.get("_least") is not None:
+            d["_min_risk"], d["_risk_lower_bound"] = d["_least"]()
+            d["_least"] = None
+        return d[key]
 
     # ``occupation`` and ``policy`` are built on first access (a replan that only needs V, R and
     # the action at z0 does not pay for the (N, A) matrices of the whole product)
@@ -141,6 +155,25 @@ class LagrangianResult(SynthesisResult):
             "gap": json_number(self.gap),
         })
         return out
+
+
+def _lazy_float(key: str, doc: str) -> property:
+    """A property over ``__dict__[key]`` computed by ``_least`` on first access (attached after
+    the dataclass is made, so that the field keeps its plain default in ``__init__``)."""
+
+    def get(self: LagrangianResult) -> float:
+        return self._lazy_least(key)
+
+    def put(self: LagrangianResult, value: float | None) -> None:
+        self.__dict__[key] = value
+
+    return property(get, put, doc=doc)
+
+
+LagrangianResult.min_risk = _lazy_float(  # type: ignore[assignment]
+    "_min_risk", "The least risk achievable from the initial state (computed on first access).")
+LagrangianResult.risk_lower_bound = _lazy_float(  # type: ignore[assignment]
+    "_risk_lower_bound", "A certified lower bound on the least achievable risk (computed on first access).")
 
 
 @dataclass(eq=False)

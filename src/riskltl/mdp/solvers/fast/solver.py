@@ -114,17 +114,21 @@ class FastSolver:
                 found = (vK, vK, 1.0, Kk, vK, None)
             else:
                 found = chord_search(vs, z0, rs, gap_tol)
-        # the least-risk vertex last (warm-started from the largest multiplier found)
-        vinf = vs.vertex(math.inf)
-        mr = float(vinf.risks[z0])
-        rlb = mr - risk_residual(dec, vinf)
-        if mr > bound + tol:
-            out = assemble(vs, z0, vinf, vinf, 1.0)
-            xi = max(0.0, bound - soft[0]) if soft is not None else 0.0
-            obj = out[0] - (soft[2] * xi if soft is not None else 0.0)
-            return self._result("infeasible", z0, out, xi, mr, math.inf, obj, math.nan, vinf, vinf,
-                                params, t0, ev0, nv0, rlb)
-        if found is None:  # the threshold is at the least risk (within the tolerance)
+        mr: float | None = None
+        rlb: float | None = None
+        if found is None:
+            # no vertex with R(z0) <= r so far: only the least-risk vertex can decide (computed
+            # last, warm-started from the largest multiplier found); otherwise feasibility is
+            # proven and the least risk is computed on first access of the result's min_risk
+            mr, rlb = self._least(z0)
+            vinf = vs.vertex(math.inf)
+            if mr > bound + tol:
+                out = assemble(vs, z0, vinf, vinf, 1.0)
+                xi = max(0.0, bound - soft[0]) if soft is not None else 0.0
+                obj = out[0] - (soft[2] * xi if soft is not None else 0.0)
+                return self._result("infeasible", z0, out, xi, mr, math.inf, obj, math.nan, vinf, vinf,
+                                    params, t0, ev0, nv0, rlb)
+            # the threshold is at the least risk (within the tolerance)
             found = (vinf, vinf, 1.0, max(vinf.lo, 0.0), vinf, None)
         vl, vh, th, lam, cert, dual0 = found
         out = assemble(vs, z0, vl, vh, th)
@@ -142,9 +146,15 @@ class FastSolver:
         dual, mu = dual_bound(dec, cert, z0, mu, 0.0, soft)
         return self._result("optimal", z0, out, xi, mr, mu, obj, dual, vl, vh, params, t0, ev0, nv0, rlb)
 
-    def _result(self, status: str, z0: int, out, xi: float, mr: float, mult: float, obj: float,
+    def _least(self, z0: int) -> tuple[float, float]:
+        """``(least risk, certified lower bound on it)`` at ``z0`` (the least-risk vertex)."""
+        vinf = self.vertex_set.vertex(math.inf)
+        mr = float(vinf.risks[z0])
+        return mr, mr - risk_residual(self.decomposition, vinf)
+
+    def _result(self, status: str, z0: int, out, xi: float, mr: float | None, mult: float, obj: float,
                 dual: float, vl: Vertex, vh: Vertex, params: dict[str, float], t0: float, ev0: int,
-                nv0: int, rlb: float) -> LagrangianResult:
+                nv0: int, rlb: float | None) -> LagrangianResult:
         V, R, theta, (build, first) = out
         gap = dual - obj if math.isfinite(dual) else math.nan
         return LagrangianResult(
@@ -152,8 +162,9 @@ class FastSolver:
             solve_s=time.perf_counter() - t0, method="fast", gamma=self.gamma, params=params,
             initial=z0, product=self.product, multiplier=float(mult), objective=float(obj),
             dual_bound=float(dual), gap=float(gap), weight=float(theta), lam_lo=vl.lam, lam_hi=vh.lam,
-            risk_lower_bound=float(rlb), new_vertices=len(self.vertices) - nv0,
+            risk_lower_bound=rlb, new_vertices=len(self.vertices) - nv0,  # type: ignore[arg-type]
             evaluations=self.evaluations - ev0, _build=build, _first=first,
+            _least=(lambda: self._least(z0)) if mr is None else None,
         )
 
     # ------------------------------------------------------------------ all initial states
