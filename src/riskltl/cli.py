@@ -339,7 +339,9 @@ def run(scenario: str, out: str | None, overrides: tuple[str, ...], no_animation
                    "risk_profile, table.")
 @click.option("--no-progress", is_flag=True,
               help="No progress display (on a terminal: a row per part; elsewhere a line per finished part).")
-def reproduce(out: str, quick: bool, only: tuple[str, ...], no_progress: bool) -> None:
+@click.option("--seeds", type=click.IntRange(min=1), default=3, show_default=True, metavar="N",
+              help="The Table over seeds 0 … N-1: mean ± 95 % interval, most likely and sampled actions.")
+def reproduce(out: str, quick: bool, only: tuple[str, ...], no_progress: bool, seeds: int) -> None:
     """Regenerate the paper's figures and table into --out (index page: OUT/index.md).
 
     Parts: Fig. risk_lp, Fig. pedestrian (stopping points for r_th = 0.1, 1, 5, 10), Fig.
@@ -354,7 +356,7 @@ def reproduce(out: str, quick: bool, only: tuple[str, ...], no_progress: bool) -
     """
     from riskltl.experiments.reproduction import reproduce as _reproduce
 
-    status = _reproduce(out, quick=quick, only=only or None, progress=not no_progress)
+    status = _reproduce(out, quick=quick, only=only or None, progress=not no_progress, seeds=seeds)
     failed = [k for k, v in status.items() if not k.endswith(" seconds") and v != "ok"]
     if failed:
         raise click.ClickException(f"{len(failed)} part(s) failed: {', '.join(failed)} (see {out}/index.md)")

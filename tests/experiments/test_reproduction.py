@@ -20,7 +20,7 @@ def test_risk_curve_rises_for_gamma_05_and_stays_flatter_for_gamma_08():
     m = {}
     goal = {}
     for gamma, ov in rp.RISK_PROFILE_RUNS.items():
-        _, _, res = rp.scenario_run("unprotected_turn", ov)
+        _, _, res = rp.scenario_run(rp.RISK_PROFILE_SCENARIO, ov)
         m[gamma] = rp.rise(*rp.risk_curve(res))
         goal[gamma] = res.summary["goal"]["time_s"]
         assert res.summary["goal"]["reached"] and not res.summary["collisions"]["car"]["collided"]
@@ -37,8 +37,9 @@ def test_rise_measure():
     assert steep["slope_per_s"] > flat["slope_per_s"] > 0 and steep["peak_time_s"] == 3.0
 
 
-def test_reproduce_writes_the_table_beside_the_paper_and_the_risk_profile(tmp_path):
-    status = rp.reproduce(str(tmp_path), quick=True, only=["risk_profile", "table"], keep_cache=True)
+def test_reproduce_writes_the_table_beside_the_paper_and_the_risk_profile(tmp_path, monkeypatch):
+    monkeypatch.setattr(rp, "TEXTBOOK_MAX_STATES", 1000)  # CI time: the textbook LP runs the construction only
+    status = rp.reproduce(str(tmp_path), quick=True, only=["risk_profile", "table"], keep_cache=True, seeds=2)
     assert status["risk_profile"] == "ok" and status["table"] == "ok"
     index = (tmp_path / "index.md").read_text()
     assert "## Table" in index and "## Fig. risk_profile" in index and "(1440)" in index and "(0.8)" in index
@@ -50,7 +51,28 @@ def test_reproduce_writes_the_table_beside_the_paper_and_the_risk_profile(tmp_pa
     for r in rows:
         assert float(r["risk_max"]) >= float(r["risk_mean"]) > 0 and r["goal_reached"] == "True"
         assert float(r["risk_max"]) <= 2.0 + 1e-6  # within the hard threshold r_h
+    assert [bool(r["textbook_lp_ms_median"]) for r in rows] == [False, True, False]
+    assert 0 < float(rows[1]["textbook_risk_max"]) <= 2.0 + 0.1  # the same LP (its ties broken otherwise)
     assert json.loads((tmp_path / "status.json").read_text())["table"] == "ok"
+    # the Table over seeds 0, 1: most likely and sampled actions, each measure from the runs' summaries
+    seeded = list(csv.DictReader(open(tmp_path / "table_seeds.csv")))
+    assert {(r["scenario"], r["decision_rule"]) for r in seeded} == {
+        (n, d) for n in ("pedestrian", "construction", "unprotected_turn") for d in ("most-likely", "sample")}
+    for r in seeded:
+        if r["measure"] == "risk_max":
+            runs = [rp.scenario_run(r["scenario"], rp.seed_overrides(k, r["decision_rule"]))[2] for k in (0, 1)]
+            values = [res.summary["risk_max"] for res in runs]
+            assert float(r["mean_or_count"]) == pytest.approx(np.mean(values))
+            assert float(r["low"]) <= np.mean(values) <= float(r["high"])
+            assert all(res.summary["num_product_states"] > 0 for res in runs)
+        if r["measure"] == "goal":
+            assert int(r["n"]) == 2 and 0 <= int(r["mean_or_count"]) <= 2
+    assert "### The Table over seeds 0 … 1" in index or "### The Table over seeds 0 … 1" in (tmp_path / "index.md").read_text()
+
+
+def test_reproduce_refuses_a_bad_number_of_seeds(tmp_path):
+    result = CliRunner().invoke(cli, ["reproduce", "--out", str(tmp_path), "--seeds", "0"])
+    assert result.exit_code == 2 and "--seeds" in result.output
 
 
 def test_a_failing_part_is_reported_and_the_others_still_run(tmp_path, monkeypatch):

@@ -16,14 +16,14 @@ from riskltl.experiments.risk_landscape import risk_landscape
 
 def test_per_rule_risks_sum_to_the_total_R_at_every_decision():
     for gamma, ov in rp.RISK_PROFILE_RUNS.items():
-        rr = rp.rule_risks("unprotected_turn", ov)
-        t, R = rp.risk_curve(rp.scenario_run("unprotected_turn", ov)[2])
+        rr = rp.rule_risks(rp.RISK_PROFILE_SCENARIO, ov)
+        t, R = rp.risk_curve(rp.scenario_run(rp.RISK_PROFILE_SCENARIO, ov)[2])
         assert np.array_equal(rr.times, t) and np.array_equal(rr.total, R)
         assert np.isfinite(rr.per_rule).all() and (rr.per_rule >= -1e-12).all()
         assert np.abs(rr.per_rule.sum(axis=1) - rr.total).max() <= 1e-9
         assert rr.names == ["red light", "non-drivable", "collision"]
     # γ = 0.8: R sits at r_s = 1 from the start; red light dominates at t = 0, collision grows
-    rr = rp.rule_risks("unprotected_turn", rp.RISK_PROFILE_RUNS[0.8])
+    rr = rp.rule_risks(rp.RISK_PROFILE_SCENARIO, rp.RISK_PROFILE_RUNS[0.8])
     assert (binding(rr.total, 1.0)[:5] == "at").all()
     assert rr.per_rule[0, 0] > rr.per_rule[0, 2] and rr.per_rule[:, 2].max() > 3 * rr.per_rule[0, 2]
 
@@ -58,7 +58,8 @@ def test_pedestrian_creep_sensitivity_table_has_one_row_per_creep_and_threshold(
     assert [(r["creep"], r["r_th"]) for r in rows] == [(p, r) for p in CREEPS for r in SENSITIVITY_THRESHOLDS]
     by = {(r["creep"], r["r_th"]): r for r in rows}
     # without the creep every threshold stops at the same cell; with the file's creep they spread out
-    assert len({round(by[(0.0, r)]["stop_clearance_m"], 6) for r in SENSITIVITY_THRESHOLDS}) == 1
+    no_creep = [by[(0.0, r)]["stop_clearance_m"] for r in SENSITIVITY_THRESHOLDS]
+    assert max(no_creep) - min(no_creep) <= 0.05  # the same cell, up to the disturbance's few millimetres
     assert by[(0.2, 0.1)]["stop_clearance_m"] > by[(0.2, 1.0)]["stop_clearance_m"] > by[(0.2, 5.0)]["stop_clearance_m"]
     assert not any(r["collision"] for r in rows)
     # the file's own creep gives the runs of Fig. pedestrian

@@ -245,3 +245,56 @@ def test_bad_outcomes_and_dead_ends_raise_clear_errors():
         g.move_index("up")
     with pytest.raises(ModelError, match="step_s must be a positive whole multiple of dt_s = 0.1 s, got 0.25"):
         bicycle_outcomes(g, Bicycle(), step_s=0.25)
+
+
+def _inside_length(p0, p1, lo, hi):
+    """Length of segment p0 → p1 inside the box [lo, hi] (Liang–Barsky clipping), independent of the grid."""
+    t0, t1 = 0.0, 1.0
+    d = p1 - p0
+    for k in range(2):
+        if abs(d[k]) < 1e-12:
+            if not (lo[k] <= p0[k] <= hi[k]):
+                return 0.0
+            continue
+        a, b = (lo[k] - p0[k]) / d[k], (hi[k] - p0[k]) / d[k]
+        t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
+    return max(0.0, t1 - t0) * float(np.hypot(*d))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_no_jump_moves_are_unavailable_exactly_where_they_pass_over_a_masked_cell(seed):
+    rng = np.random.default_rng(seed)
+    moves = {"stay": (0, 0), "e3": (3, 0), "e3n": (3, 1), "n2": (0, 2), "e2n2": (2, 2), "w3s": (-3, -1)}
+    g0 = GridAbstraction(0, 9, 0, 6, 1.0, moves=moves)
+    mask = rng.random(g0.num_cells) < 0.25
+    g = GridAbstraction(0, 9, 0, 6, 1.0, moves=moves, no_jump=[mask])
+    T = g.transitions({m: {o: 1.0} for m, o in moves.items()})
+    avail = (np.diff(T.indptr) > 0).reshape(g.num_cells, g.num_moves)
+    checked = 0
+    for s in range(g.num_cells):
+        for a, (name, off) in enumerate(moves.items()):
+            t = g.neighbour(s, off)
+            if t < 0 or off == (0, 0):
+                continue
+            if mask[s] or mask[t]:
+                assert avail[s, a], (s, name)  # starting or ending in the mask never forbids a move
+                continue
+            p0, p1 = np.array(g.centre(s)), np.array(g.centre(t))
+            lengths = [_inside_length(p0, p1, np.array(g.centre(c)) - 0.5, np.array(g.centre(c)) + 0.5)
+                       for c in np.flatnonzero(mask)]
+            longest = max(lengths, default=0.0)
+            if longest > 0.3:
+                assert not avail[s, a], (s, name, longest)
+                checked += 1
+            elif longest == 0.0:
+                assert avail[s, a], (s, name)
+                checked += 1
+    assert checked > 50
+    # without the mask every in-grid move is available
+    T0 = g0.transitions({m: {o: 1.0} for m, o in moves.items()})
+    assert (np.diff(T0.indptr) > 0).sum() >= (np.diff(T.indptr) > 0).sum() + 1
+
+
+def test_no_jump_mask_of_the_wrong_shape_is_refused():
+    with pytest.raises(ModelError, match=r"no_jump mask must be a boolean array of shape \(6,\)"):
+        GridAbstraction(0, 3, 0, 2, 1.0, no_jump=[np.zeros(5, dtype=bool)])

@@ -202,3 +202,20 @@ def test_bad_input_raises_clear_errors(make, message):
 def test_vanishing_field_gives_zero_overlap():
     far = iso(1000.0, 1000.0, 1.0)
     assert overlap(far, iso(0, 0, 1.0), FieldGrid(-5, 5, -5, 5, 0.5)) == 0.0
+
+
+def test_collision_weights_fade_as_the_user_leaves_the_grid():
+    """Off the grid the user's field is normalised by its whole mass, not by the tail the grid sees:
+    the weights fall with the distance (before, the tail scaled to unit norm made the edge cells a hit)."""
+    from riskltl.vehicle.abstraction import GridAbstraction
+    from riskltl.vehicle.risk_field import collision_weights
+
+    g = GridAbstraction(0, 20, 0, 4, 2.0)
+    xs = [19.9, 20.1, 22.0, 25.0, 30.0, 40.0]
+    w = collision_weights(g, [(x, 1.0, 3.14159) for x in xs], ego_speed_mps=0.0)
+    edge = g.cell_of(19, 1)
+    assert w[edge, 0] == 1.0  # inside: its own cell is the hit
+    assert 0.5 < w[edge, 1] < 1.0  # just beyond the edge: close, not a hit
+    peaks = w.max(axis=0)
+    assert all(a > b for a, b in zip(peaks[1:], peaks[2:]))  # farther is weaker
+    assert peaks[-1] < 1e-3

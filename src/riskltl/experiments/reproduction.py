@@ -13,7 +13,10 @@ Parts (``PARTS``; names for ``--only``):
 * ``intersection`` — Fig. intersection, snapshots of the unprotected turn;
 * ``risk_profile`` — Fig. risk_profile, risk curves for ``γ = 0.5`` and ``0.8`` in the turn, split by
   rule (:mod:`riskltl.experiments.figures.risk_profile`);
-* ``table`` — the Table (maximal and average risk, state number, LP time) beside the paper's.
+* ``table`` — the Table (maximal and average risk, state number, LP time) beside the paper's: the
+  one-run values of seed 0, and the Table over seeds ``0 … N-1`` (``seeds``, ``--seeds N``) as mean
+  ± 95 % interval, for the most likely action and for actions sampled from π
+  (:mod:`riskltl.experiments.figures.seeds_table`).
 
 The scenarios are the bundled files (``riskltl/data/*.toml`` = ``scenarios/*.toml``). Runs
 are memoised for the length of one :func:`reproduce` call (:func:`scenario_run`), so the
@@ -46,7 +49,8 @@ from riskltl.experiments.figures.common import write_run as _write_run
 from riskltl.experiments.figures.measures import (_crossing, _region, _user_column, body_gap, entered_while_crossing,
                                                   rise, risk_curve, stop_clearance)
 from riskltl.experiments.figures.pedestrian_sensitivity import sensitivity_part_lines
-from riskltl.experiments.figures.risk_profile import RISK_PROFILE_RUNS, risk_profile_part
+from riskltl.experiments.figures.risk_profile import RISK_PROFILE_RUNS, RISK_PROFILE_SCENARIO, risk_profile_part
+from riskltl.experiments.figures.seeds_table import interval_text, rate_text, seed_overrides, seed_rows
 from riskltl.experiments.part_progress import PartProgress
 
 __all__ = [
@@ -55,6 +59,7 @@ __all__ = [
     "PAPER_TABLE",
     "PEDESTRIAN_THRESHOLDS",
     "RISK_PROFILE_RUNS",
+    "RISK_PROFILE_SCENARIO",
     "scenario_run",
     "clear_cache",
     "stop_clearance",
@@ -64,6 +69,8 @@ __all__ = [
     "rise",
     "rule_risks",
     "table_rows",
+    "SEEDS",
+    "seed_overrides",
 ]
 
 #: The paper's Table (Sec. V): per scenario, maximal risk, average risk, state number, LP time [ms].
@@ -75,6 +82,15 @@ PAPER_TABLE: dict[str, dict[str, Any]] = {
 
 #: Fig. pedestrian: the risk thresholds of the plain LP (eq. lp).
 PEDESTRIAN_THRESHOLDS: tuple[float, ...] = (0.1, 1.0, 5.0, 10.0)
+
+#: Largest product (states at the first decision) whose run is repeated with the textbook LP in HiGHS:
+#: one HiGHS solve of the 7620-state turn takes minutes on a 2-core machine (the fast path 0.5 s).
+TEXTBOOK_MAX_STATES = 2000
+
+#: Seeds of the Table over seeds by default (``riskltl reproduce --seeds N``; evaluation seeds 0 … N-1).
+SEEDS = 3
+
+_OPTIONS: dict[str, Any] = {"seeds": SEEDS}  # set by reproduce() for the parts
 
 
 # --------------------------------------------------------------------- parts
@@ -316,6 +332,11 @@ def table_rows() -> list[dict[str, Any]]:
             "goal_reached": s["goal"]["reached"],
         })
         # the same run with the textbook LP in HiGHS (the reference; same optimum, other solver)
+        if s["num_product_states"] > TEXTBOOK_MAX_STATES:
+            rows[-1].update({k: None for k in ("textbook_lp_ms_median", "textbook_lp_ms_p10", "textbook_lp_ms_p90",
+                                                "textbook_risk_max", "textbook_risk_mean", "textbook_goal_time_s")})
+            rows[-1]["goal_time_s"] = s["goal"]["time_s"]
+            continue
         _, _, hres = scenario_run(name, ("synthesis.method=highs",))
         ht = [float(r["lp_ms"]) for r in hres.trace if r.get("lp_ms") is not None]
         rows[-1].update({
@@ -343,7 +364,7 @@ def _table(out: str, quick: bool) -> list[str]:
              "states of the first decision. LP time: median (10th–90th percentile) of the solves of the run on this",
              "machine with the default solver, the exact fast path (`method = \"fast\"`, riskltl.mdp.solvers.fast); the",
              "textbook LP in HiGHS (`method = \"highs\"`, the reference; the paper used Gurobi) is timed in a second",
-             "run of each scenario. Paper values in parentheses.", "",
+             f"run of each scenario up to {TEXTBOOK_MAX_STATES} product states (— above). Paper values in parentheses.", "",
              head, "|---|" + "---|" * len(rows)]
     lines.append("| Maximal risk | " + " | ".join(f"{_fmt(r['risk_max'], 2)} ({r['paper_risk_max']})" for r in rows) + " |")
     lines.append("| Average risk | " + " | ".join(f"{_fmt(r['risk_mean'], 2)} ({r['paper_risk_mean']})" for r in rows) + " |")
@@ -357,6 +378,37 @@ def _table(out: str, quick: bool) -> list[str]:
     lines.append("| Composed world states | " + " | ".join(str(r["composed_states"]) for r in rows) + " |")
     lines.append("| Goal reached | " + " | ".join("yes" if r["goal_reached"] else "no" for r in rows) + " |")
     lines += ["", "CSV: [table.csv](table.csv).", ""]
+    return lines + _seeds_table(out, int(_OPTIONS["seeds"]))
+
+
+def _seeds_table(out: str, seeds: int) -> list[str]:
+    """The Table over seeds 0 … seeds-1, most likely and sampled actions (``table_seeds.csv``)."""
+    rows = [r for name in PAPER_TABLE for r in seed_rows(name, seeds)]
+    with open(os.path.join(out, "table_seeds.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scenario", "decision_rule", "seeds", "measure", "mean_or_count", "low", "high", "n"])
+        for r in rows:
+            for m in ("risk_max", "risk_mean", "goal_time_s"):
+                w.writerow([r["scenario"], r["decision_rule"], r["seeds"], m, *r[m], ""])
+            for m in ("goal", "collision"):
+                k, n, lo, hi = r[m]
+                w.writerow([r["scenario"], r["decision_rule"], r["seeds"], m, k, lo, hi, n])
+            for rule, (k, n, lo, hi) in r["violated"].items():
+                w.writerow([r["scenario"], r["decision_rule"], r["seeds"], f"violated {rule}", k, lo, hi, n])
+    lines = [f"### The Table over seeds 0 … {seeds - 1}", "",
+             f"Each scenario run with `simulation.seed = 0 … {seeds - 1}` (disturbance, road users and, for",
+             "`sample`, the actions drawn from that seed), with the most likely action of π and with actions",
+             "sampled from π (`simulation.decision_rule = \"sample\"`). Risks: mean ± half-width of the Student-t",
+             "95 % interval over the seeds; rates: count and Wilson 95 % interval. Paper values in parentheses.", "",
+             "| scenario | decision | maximal risk | average risk | goal reached | collision | rules violated | goal at [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        paper = PAPER_TABLE[r["scenario"]]
+        viol = "; ".join(f"{n} {rate_text(v)}" for n, v in r["violated"].items())
+        lines.append(f"| {r['scenario']} | {r['decision_rule']} | {interval_text(r['risk_max'])} ({paper['risk_max']}) | "
+                     f"{interval_text(r['risk_mean'])} ({paper['risk_mean']}) | {rate_text(r['goal'])} | "
+                     f"{rate_text(r['collision'])} | {viol} | {interval_text(r['goal_time_s'], 1)} |")
+    lines += ["", "CSV: [table_seeds.csv](table_seeds.csv).", ""]
     return lines
 
 
@@ -372,10 +424,16 @@ PARTS: list[tuple[str, Callable[[str, bool], list[str]]]] = [
 
 
 def reproduce(out: str, quick: bool = False, only: Iterable[str] | None = None,
-              keep_cache: bool = False, progress: bool = True) -> dict[str, str]:
+              keep_cache: bool = False, progress: bool = True, seeds: int = SEEDS) -> dict[str, str]:
     """Run every part (or those named in ``only``); return ``{part: "ok" | "failed: …"}`` and
     write ``OUT/index.md`` and ``OUT/status.json``. The memoised runs are dropped at the end
-    unless ``keep_cache``. ``progress`` shows a row per part (:class:`PartProgress`)."""
+    unless ``keep_cache``. ``progress`` shows a row per part (:class:`PartProgress`). ``seeds``:
+    the Table over seeds uses seeds ``0 … seeds-1``."""
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        from riskltl.errors import ScenarioError
+
+        raise ScenarioError(f"reproduce: seeds must be a positive integer, got {seeds!r}")
+    _OPTIONS["seeds"] = seeds
     os.makedirs(out, exist_ok=True)
     names = [n for n, _ in PARTS]
     wanted = list(names) if only is None else list(only)
@@ -386,7 +444,7 @@ def reproduce(out: str, quick: bool = False, only: Iterable[str] | None = None,
         raise ScenarioError(f"unknown part(s) {', '.join(map(repr, unknown))}; the parts are {', '.join(names)}")
     parts = [(n, p) for n, p in PARTS if n in wanted]
     index = ["# riskltl — reproduced results", "",
-             f"`riskltl reproduce{' --quick' if quick else ''}`; parts: {', '.join(n for n, _ in parts)}.", ""]
+             f"`riskltl reproduce{' --quick' if quick else ''} --seeds {seeds}`; parts: {', '.join(n for n, _ in parts)}.", ""]
     status: dict[str, str] = {}
     t_all = time.perf_counter()
     import logging

@@ -265,6 +265,15 @@ class MarkovChain:
     def check_ego(self, num_ego_states: int) -> None:
         """Raise :class:`~riskltl.errors.ModelError` if the chain cannot compose with an ego of that size."""
 
+    def ego_labels(self) -> dict[str, np.ndarray]:
+        """Atoms of the composed state that depend on the ego's state and this chain's together.
+
+        ``{atom: table}`` with ``table`` a boolean ``(S_ego, S)`` array: the atom holds in a
+        composed state whose ego state is ``i`` and whose state of this chain is ``j`` iff
+        ``table[i, j]`` (e.g. "the ego's cell meets the car's body"). None for a plain chain.
+        """
+        return {}
+
 
 @dataclass(frozen=True, eq=False)
 class ComposedMDP:
@@ -287,6 +296,8 @@ class ComposedMDP:
     chains: tuple[MarkovChain, ...]
     aps: tuple[str, ...]
     masks: tuple[np.ndarray, ...]
+    #: ``(chain index, bit, (S_ego, S_chain) bool table)`` per atom of :meth:`MarkovChain.ego_labels`.
+    joint: tuple[tuple[int, int, np.ndarray], ...] = ()
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -324,6 +335,8 @@ class ComposedMDP:
         out = np.zeros(np.shape(flat), dtype=np.int64)
         for mask, c in zip(self.masks, comps):
             out |= mask[c]
+        for j, bit, table in self.joint:
+            out |= table[comps[0], comps[j + 1]].astype(np.int64) << bit
         return out
 
     def state_label(self, index: int) -> frozenset[str]:
@@ -378,8 +391,10 @@ def compose(mdp: MDP, *chains: MarkovChain) -> ComposedMDP:
     """Compose the ego MDP with any number of environment Markov chains.
 
     ``T̄((s_v, e), a, (s_v', e')) = T_v(s_v, a, s_v') · Π_i T_i(e_i, e_i' | ρ_i(s_v))`` and
-    ``L(s̄) = L_v(s_v) ∪ ⋃_i L_i(e_i)``; ``ρ_i`` is the ego-region map of an ego-conditioned
-    chain (:class:`riskltl.mdp.conditioned.ConditionedChain`), constant for a plain chain.
+    ``L(s̄) = L_v(s_v) ∪ ⋃_i L_i(e_i) ∪ {a : table_a[s_v, e_i]}`` (the atoms ``a`` of
+    :meth:`MarkovChain.ego_labels`, which depend on the ego's and a chain's state together);
+    ``ρ_i`` is the ego-region map of an ego-conditioned chain
+    (:class:`riskltl.mdp.conditioned.ConditionedChain`), constant for a plain chain.
 
     Parameters
     ----------
@@ -399,7 +414,13 @@ def compose(mdp: MDP, *chains: MarkovChain) -> ComposedMDP:
             raise ModelError(f"compose: argument {i + 1} must be a MarkovChain, got {type(c).__name__}")
         c.check_ego(mdp.num_states)
     labels_all: list[tuple[frozenset[str], ...]] = [mdp.labels] + [c.labels for c in chains]  # type: ignore[assignment]
-    aps = tuple(sorted(set().union(*(set().union(*lab) if lab else set() for lab in labels_all))))
+    joint_in = [(j, a, np.asarray(t)) for j, c in enumerate(chains) for a, t in c.ego_labels().items()]
+    for j, a, t in joint_in:
+        if t.dtype != bool or t.shape != (mdp.num_states, chains[j].num_states):
+            raise ModelError(f"compose: ego label {a!r} of chain {chains[j].name!r} must be a boolean table of shape "
+                             f"({mdp.num_states}, {chains[j].num_states}), got dtype {t.dtype} and shape {t.shape}")
+    aps = tuple(sorted(set().union(*(set().union(*lab) if lab else set() for lab in labels_all))
+                       | {a for _, a, _ in joint_in}))
     if len(aps) > 62:
         raise ModelError(f"compose: at most 62 atomic propositions are supported, got {len(aps)}")
     pos = {a: i for i, a in enumerate(aps)}
@@ -410,4 +431,5 @@ def compose(mdp: MDP, *chains: MarkovChain) -> ComposedMDP:
             for n in names:
                 m[s] |= np.int64(1) << pos[n]
         masks.append(m)
-    return ComposedMDP(ego=mdp, chains=tuple(chains), aps=aps, masks=tuple(masks))
+    joint = tuple((j, pos[a], t) for j, a, t in joint_in)
+    return ComposedMDP(ego=mdp, chains=tuple(chains), aps=aps, masks=tuple(masks), joint=joint)

@@ -32,6 +32,13 @@ Landings off the map or in a blocked (non-drivable) cell never lose probability;
 Blocked cells themselves keep a self-loop under every move (they are normally unreachable).
 Every row of the result sums to 1 or is all-zero.
 
+**No jumps.** A move that spans several cells lands without visiting the cells in between, so a
+landing-only abstraction cannot charge what it passes over. ``no_jump`` names cell masks (e.g.
+the cells of a construction zone): a move whose straight path from the start cell's centre to
+its intended target's centre crosses a cell of a mask, while neither its start nor its target
+belongs to that mask, is unavailable there (its slips are not checked: they land where they
+land and are charged there).
+
 Examples
 --------
 >>> g = GridAbstraction(0.0, 4.0, 0.0, 2.0, cell_size_m=1.0)
@@ -134,6 +141,9 @@ class GridAbstraction:
         Non-drivable cells: a boolean mask of length ``num_cells`` or an iterable of indices.
     off_map
         ``"block"`` or ``"stay"`` (see the module docstring).
+    no_jump
+        Boolean masks of length ``num_cells`` whose cells a move may not pass over (see the
+        module docstring); default none.
 
     Examples
     --------
@@ -152,6 +162,7 @@ class GridAbstraction:
         moves: Mapping[str, Sequence[int]] | None = None,
         blocked: Iterable[int] | np.ndarray | None = None,
         off_map: str = "block",
+        no_jump: Iterable[np.ndarray] | None = None,
     ) -> None:
         x0 = _number("GridAbstraction: x_min_m", x_min_m)
         x1 = _number("GridAbstraction: x_max_m", x_max_m)
@@ -182,8 +193,40 @@ class GridAbstraction:
         self.off_map = off_map
         self.moves = _check_moves(moves)
         self.blocked = self._blocked_mask(blocked)
+        self.no_jump = tuple(self._jump_mask(m) for m in (no_jump or ()))
 
     # ------------------------------------------------------------ geometry
+    def _jump_mask(self, mask: Any) -> np.ndarray:
+        arr = np.asarray(mask)
+        if arr.dtype != bool or arr.shape != (self.num_cells,):
+            raise ModelError(f"GridAbstraction: a no_jump mask must be a boolean array of shape ({self.num_cells},), "
+                             f"got dtype {arr.dtype} and shape {arr.shape}")
+        return arr.copy()
+
+    def jumps(self, offset: Sequence[int]) -> np.ndarray:
+        """Cells from which a move by ``offset`` passes over a :attr:`no_jump` cell (see the module docstring).
+
+        The straight path between the two centres is sampled every quarter cell; a sampled cell
+        in a mask counts unless the start or the target cell is in the same mask.
+        """
+        out = np.zeros(self.num_cells, dtype=bool)
+        dx, dy = int(offset[0]), int(offset[1])
+        if not self.no_jump or max(abs(dx), abs(dy)) < 1:
+            return out
+        cells = np.arange(self.num_cells)
+        target = self.neighbour(cells, (dx, dy))
+        ok = target >= 0
+        src, tgt = cells[ok], target[ok]
+        x0, y0 = self.centre(src)
+        n = 4 * max(abs(dx), abs(dy))
+        h = self.cell_size_m
+        passed = [self.cell_of(x0 + t * dx * h, y0 + t * dy * h) for t in np.arange(1, n) / n]
+        for m in self.no_jump:
+            hit = np.zeros(src.size, dtype=bool)
+            for c in passed:
+                hit |= m[c]
+            out[src[hit & ~m[src] & ~m[tgt]]] = True
+        return out
     def _blocked_mask(self, blocked: Iterable[int] | np.ndarray | None) -> np.ndarray:
         mask = np.zeros(self.num_cells, dtype=bool)
         if blocked is None:
@@ -353,6 +396,7 @@ class GridAbstraction:
                 active = free & intended_ok
             else:
                 active = free.copy()
+            active &= ~self.jumps(off)
             src = cells[active]
             for o, p in dist:
                 land = self.neighbour(src, o)

@@ -404,13 +404,28 @@ def collision_weights(
         return W
     centres = grid.centres()
     E = np.stack([unit(make_e(float(cx), float(cy), float(h), es)) for (cx, cy), h in zip(centres, heads)])
+    mid_x, mid_y = 0.5 * (fg.x_min_m + fg.x_max_m), 0.5 * (fg.y_min_m + fg.y_max_m)
     for j, px, py, ph in live:
-        U = unit(make_u(px, py, ph, us))
-        num = E @ U
         cell = int(grid.cell_of(px, py))
-        h_ref = float(heads[cell]) if cell >= 0 else float(np.mean(heads))
-        # normalise by the worst placement: the ego at the user's own position, or any cell
-        ref = max(float(unit(make_e(px, py, h_ref, es)) @ U), float(num.max()))
+        if cell >= 0:
+            U = unit(make_u(px, py, ph, us))
+            num = E @ U
+            # normalise by the worst placement: the ego at the user's own position, or any cell
+            ref = max(float(unit(make_e(px, py, float(heads[cell]), es)) @ U), float(num.max()))
+        else:
+            # off the grid the field grid sees only the user's tail: normalise by its whole field,
+            # sampled on a window of the field grid's size centred on the user, and take the worst
+            # placement there (else the tail, scaled to unit norm, made the edge cells a hit)
+            Xc, Yc = X - mid_x + px, Y - mid_y + py
+            u_full = np.asarray(make_u(px, py, ph, us).evaluate(Xc, Yc), dtype=float)
+            n_u = float(np.linalg.norm(u_full))
+            if n_u == 0:
+                continue
+            U = np.asarray(make_u(px, py, ph, us).evaluate(X, Y), dtype=float) / n_u
+            num = E @ U
+            e_at = np.asarray(make_e(px, py, float(np.mean(heads)), es).evaluate(Xc, Yc), dtype=float)
+            n_e = float(np.linalg.norm(e_at))
+            ref = max(float(e_at @ u_full) / (n_e * n_u) if n_e > 0 else 0.0, float(num.max()))
         col = np.clip(num / ref, 0.0, 1.0) if ref > 0 else np.zeros(S)
         if cell >= 0:
             col[cell] = 1.0

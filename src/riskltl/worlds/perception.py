@@ -47,6 +47,9 @@ class Perception:
         labels: set[str] = set(cl.map_labels[cell]) if cell >= 0 else set()
         for cd, s in zip(cl.chain_data, ustates):
             labels |= cd.labels[s]
+            if cell >= 0:  # labels of the composed state (e.g. a collision atom: ego cell meets the user's body)
+                tables: dict[str, np.ndarray] = getattr(cd, "ego_label_tables", None) or {}
+                labels |= {a for a, t in tables.items() if t[cell, s]}
         return cell, ustates, frozenset(labels), here
 
     def observe(self, row: dict[str, Any], cell: int, ustates: list[int], lab: frozenset[str], here: np.ndarray) -> None:

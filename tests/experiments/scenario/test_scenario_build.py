@@ -9,7 +9,7 @@ from riskltl.experiments.scenario import Scenario, load_scenario
 
 
 #: Reachable product states at the first decision (reported beside the paper's 1440 / 720 / 2880).
-PRODUCT_STATES = {"pedestrian": 1232, "construction": 90, "unprotected_turn": 780}
+PRODUCT_STATES = {"pedestrian": 1232, "construction": 742, "unprotected_turn": 7620}
 
 
 @pytest.mark.parametrize("name", NAMES)

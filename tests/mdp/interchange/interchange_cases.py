@@ -14,7 +14,8 @@ import pytest
 from riskltl.mdp.model import MDP, MarkovChain, compose
 from riskltl.mdp.product import Product, Rule, build_product
 
-SCENARIOS = ("pedestrian", "construction", "unprotected_turn")
+# the coarse turn: Storm 2.0's multi-objective check dies with SIGFPE on the 7620-state one (docs/interchange.md)
+SCENARIOS = ("pedestrian", "construction", "unprotected_turn_coarse")
 GAMMA = 0.8
 
 

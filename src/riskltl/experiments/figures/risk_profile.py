@@ -18,7 +18,12 @@ import numpy as np
 from riskltl.experiments.figures.common import fig, fmt, rule_risks, save, scenario_run, write_run
 from riskltl.experiments.figures.measures import _user_column, rise, risk_curve
 
-__all__ = ["RISK_PROFILE_RUNS", "risk_profile_part", "binding", "soft_threshold"]
+__all__ = ["RISK_PROFILE_RUNS", "RISK_PROFILE_SCENARIO", "risk_profile_part", "binding", "soft_threshold"]
+
+#: The turn of Fig. risk_profile: the coarse turn (4 m cells). On the fine turn with γ = 0.5 the
+#: goal's value (γ^t ≈ 0.001 ten steps ahead) is negligible against the slack's penalty, the plan
+#: escapes the passing car northwards, where no move leads back to the target (docs/results.md).
+RISK_PROFILE_SCENARIO = "unprotected_turn_coarse"
 
 #: Fig. risk_profile: γ with its thresholds. For γ = 0.5 the thresholds are tuned down, as the
 #: paper does, by the ratio of the discounted horizons (1 − 0.8) / (1 − 0.5) = 0.4.
@@ -101,10 +106,10 @@ def risk_profile_part(out: str, quick: bool) -> list[str]:
 
     runs = {}
     for gamma, ov in RISK_PROFILE_RUNS.items():
-        sc, built, res = scenario_run("unprotected_turn", ov)
+        sc, built, res = scenario_run(RISK_PROFILE_SCENARIO, ov)
         if ov:
-            write_run(out, f"unprotected_turn_gamma_{gamma:g}", sc, res, animate=False)
-        runs[gamma] = (sc, res, rule_risks("unprotected_turn", ov))
+            write_run(out, f"{RISK_PROFILE_SCENARIO}_gamma_{gamma:g}", sc, res, animate=False)
+        runs[gamma] = (sc, res, rule_risks(RISK_PROFILE_SCENARIO, ov))
     f, axes = fig(len(runs) + 1, 1, figsize=(8, 3.0 * (len(runs) + 1)), sharex=True)
     ax = axes[0]
     measures = {}
@@ -141,7 +146,8 @@ def risk_profile_part(out: str, quick: bool) -> list[str]:
 def _index(runs: dict[float, Any], measures: dict[float, dict[str, float]]) -> list[str]:
     names = next(iter(runs.values()))[2].names
     lines = ["## Fig. risk_profile — risk curves for γ = 0.5 and 0.8", "",
-             "Turn scenario; for γ = 0.5 the thresholds are tuned down (r_s = 0.4, r_h = 0.8: the ratio of the",
+             f"Turn scenario `{RISK_PROFILE_SCENARIO}.toml` (4 m cells; docs/results.md says why not the fine turn);",
+             "for γ = 0.5 the thresholds are tuned down (r_s = 0.4, r_h = 0.8: the ratio of the",
              "discounted horizons (1 − 0.8)/(1 − 0.5)), as the paper does. Measures of the rise towards the peak:",
              "`relative rise` = (max R − R(0)) / max R; `slope` = least-squares slope of R / max R from t = 0 to the",
              "peak [1/s].", "",

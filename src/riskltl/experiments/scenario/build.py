@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ from riskltl.experiments.scenario.schema import (
     ScenarioSpec,
     TrafficLightSpec,
     VehicleUserSpec,
+    ZoneSpec,
 )
 
 __all__ = ["BuiltScenario"]
@@ -119,7 +121,7 @@ def _build(spec: ScenarioSpec, file: str | None) -> BuiltScenario:
     bicycle = _bicycle(ctx, spec)
     outcomes = _outcomes(ctx, spec.abstraction, moves, grid, bicycle)
     x0, ego = _ego_mdp(ctx, spec, grid, smap, outcomes)
-    users = _road_users(ctx, spec)
+    users = _road_users(ctx, spec, grid, smap)
     world = _wrap(ctx, "road_users", compose, ego, *(u.chain() for u in users))
     carried = set(world.aps)
     rules = _rules(ctx, spec, grid, users, carried, x0)
@@ -159,8 +161,9 @@ def _grid(ctx: _Ctx, spec: ScenarioSpec, smap: Any) -> tuple[Any, dict[str, tupl
     blocked = np.zeros(probe.num_cells, dtype=bool)
     for lab in a.blocked_labels:
         blocked |= smap.label_mask(lab, probe)
+    no_jump = [smap.label_mask(lab, probe) for lab in a.no_jump_labels]
     grid = _wrap(ctx, "abstraction", GridAbstraction, *ext, a.cell_size_m, moves=moves, blocked=blocked,
-                 off_map=a.off_map)
+                 off_map=a.off_map, no_jump=no_jump)
     return grid, moves
 
 
@@ -206,7 +209,7 @@ def _ego_mdp(ctx: _Ctx, spec: ScenarioSpec, grid: Any, smap: Any,
     return x0, ego
 
 
-def _road_users(ctx: _Ctx, spec: ScenarioSpec) -> list[Any]:
+def _road_users(ctx: _Ctx, spec: ScenarioSpec, grid: Any = None, smap: Any = None) -> list[Any]:
     """The road users in file order (their chains step with the planning step)."""
     from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight
 
@@ -218,18 +221,83 @@ def _road_users(ctx: _Ctx, spec: ScenarioSpec) -> list[Any]:
             obj = _wrap(ctx, k, Pedestrian, u.name, u.path, speed_mps=u.speed_mps, delay_range_s=tuple(u.delay_range_s),
                         step_s=a.step_s, n_positions=u.n_positions, p_start=u.p_start, p_forward=u.p_forward,
                         label=u.label, delay_s=u.delay_s)
+        elif isinstance(u, ZoneSpec):
+            obj = _zone(ctx, k, u, a.step_s, grid, smap)
         elif isinstance(u, TrafficLightSpec):
             obj = _wrap(ctx, k, TrafficLight, u.name, green_s=u.green_s, red_s=u.red_s, yellow_s=u.yellow_s,
                         offset_s=u.offset_s, step_s=a.step_s, p_green_to_next=u.p_green_to_next,
                         p_yellow_to_red=u.p_yellow_to_red, p_red_to_green=u.p_red_to_green,
                         green_label=u.green_label, position_xy=None if u.position is None else tuple(u.position),
-                        model=u.model)
+                        model=u.model, bin_s=u.bin_s)
         else:
-            obj = _wrap(ctx, k, OncomingVehicle, u.name, u.path, speed_mps=u.speed_mps, speed_std_mps=u.speed_std_mps,
-                        step_s=a.step_s, n_positions=u.n_positions, p_forward=u.p_forward, label=u.label,
-                        speed_run_mps=u.speed_run_mps, p_arrive=u.p_arrive)
+            kw = dict(speed_mps=u.speed_mps, speed_std_mps=u.speed_std_mps, step_s=a.step_s, n_positions=u.n_positions,
+                      p_forward=u.p_forward, label=u.label, speed_run_mps=u.speed_run_mps, p_arrive=u.p_arrive)
+            if u.collision_label is None:
+                obj = _wrap(ctx, k, OncomingVehicle, u.name, u.path, **kw)
+            else:  # the composed state carries the hit atom (riskltl.vehicle.occupancy)
+                from riskltl.vehicle.occupancy import OccupyingVehicle
+
+                obj = _wrap(ctx, k, OccupyingVehicle, u.name, u.path, grid=grid, collision_label=u.collision_label,
+                            length_m=u.length_m, width_m=u.width_m, margin_m=spec.ego.width_m / 2, **kw)
         users.append(obj)
     return users
+
+
+def _calibration_path(ctx: _Ctx, key: str, name: str) -> Path:
+    """A calibration file: relative to the scenario file, else among the bundled data files."""
+    p = Path(name)
+    candidates = [p] if p.is_absolute() else (
+        ([Path(ctx.file).parent / p] if ctx.file else []) + [Path.cwd() / p, Path(__file__).parents[2] / "data" / p])
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise ctx.error(key, f"calibration file {name!r} not found (looked in: {', '.join(str(c.parent) for c in candidates)})")
+
+
+def _zone(ctx: _Ctx, k: str, u: ZoneSpec, step_s: float, grid: Any, smap: Any) -> Any:
+    """A conflict zone: its polygon, its chain (prior or calibrated) and its ego regions."""
+    from riskltl.vehicle.conflict_zone import ConflictZone
+    from riskltl.vehicle.estimation import load_chains
+
+    if u.rect is not None:
+        x0, x1, y0, y1 = u.rect
+        poly: list[list[float]] = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+    else:
+        poly = u.polygon or []
+    est = None
+    if u.chain != "prior":
+        chains = _wrap(ctx, f"{k}.chain", load_chains, _calibration_path(ctx, f"{k}.chain", u.chain))
+        if u.name not in chains:
+            raise ctx.error(f"{k}.chain", f"the calibration file {u.chain!r} has no chain named {u.name!r}; it has: "
+                            f"{', '.join(chains) or '(none)'}")
+        est = chains[u.name]
+        want = ("other", *u.ego_regions) if (u.ego_regions or est.num_regions > 1) else ("all",)
+        if tuple(est.regions) != want:
+            raise ctx.error(f"{k}.ego_regions", f"the calibrated chain {u.name!r} has ego regions {list(est.regions)}, "
+                            f"the zone expects {list(want)} (`other`, then ego_regions)")
+    elif u.ego_regions:
+        raise ctx.error(f"{k}.ego_regions", "ego regions need a calibrated chain (chain = a calibration file)")
+    zone = _wrap(ctx, k, ConflictZone, u.name, poly, step_s=step_s, n_arrival_bins=u.n_arrival_bins, bin_s=u.bin_s,
+                 stopped_speed_mps=u.stopped_speed_mps, margin_m=u.margin_m, transitions=est, p_arrive=u.p_arrive,
+                 p_clear=u.p_clear, p_stop=u.p_stop, label=u.label, min_probability=u.min_probability)
+    if est is not None and est.states and tuple(est.states) != tuple(zone.state_names()):
+        raise ctx.error(f"{k}.chain", f"the calibrated chain {u.name!r} has states {list(est.states)}, the zone "
+                        f"{zone.state_names()} (n_arrival_bins = {u.n_arrival_bins})")
+    if zone.num_regions > 1:
+        zone.set_ego_regions(ego_regions(grid, smap, u.ego_regions))
+    return zone
+
+
+def ego_regions(grid: Any, smap: Any, labels: list[str]) -> np.ndarray:
+    """``ρ`` over the ego's cells: region ``k`` (1-based) for the first of ``labels`` a cell carries, else 0."""
+    cell_labels = smap.cell_labels(grid)
+    rho = np.zeros(grid.num_cells, dtype=np.int64)
+    for c, labs in enumerate(cell_labels):
+        for k, lab in enumerate(labels):
+            if lab in labs:
+                rho[c] = k + 1
+                break
+    return rho
 
 
 # ------------------------------------------------------------------- rules
@@ -260,16 +328,32 @@ def _rules(ctx: _Ctx, spec: ScenarioSpec, grid: Any, users: list[Any], carried: 
 
 def _collision_rule(ctx: _Ctx, spec: ScenarioSpec, k: str, rs: RuleSpec, grid: Any, users: list[Any],
                     carried: set[str], x0: np.ndarray) -> Any:
-    """A collision rule: its cost the overlap of the ego's and the user's risk fields."""
+    """A collision rule: its cost the overlap of the ego's and the user's risk fields.
+
+    ``G !a`` with ``a`` the user's ``collision_label`` (a label of the composed state) is charged in
+    full where ``a`` holds and graded by the field elsewhere; with a fresh ``a`` (no state carries
+    it) the rule is the field alone, a hit being the field's weight 1."""
     from riskltl.logic.formula import atoms
     from riskltl.logic.parser import parse
-    from riskltl.vehicle.risk_field import GaussianRiskField
-    from riskltl.worlds.collision import collision_rule
 
     hit = sorted(atoms(parse(rs.formula)))
+    j = [u.name for u in users].index(rs.collision)
+    joint = getattr(users[j], "collision_label", None)
+    if hit and joint is not None and hit[0] == joint:  # a label of the composed state: an ordinary rule, graded
+        return _collision_field_rule(ctx, spec, k, rs, grid, users, x0, formula=rs.formula)
     if hit and hit[0] in carried:
         raise ctx.error(f"{k}.formula", f"the hit atom {hit[0]!r} of a collision rule must be fresh, but a region "
                         "or road user carries it")
+    # the hit atom is carried by no state: a hit is the field's weight 1 (the full severity)
+    return _collision_field_rule(ctx, spec, k, rs, grid, users, x0, formula="G true")
+
+
+def _collision_field_rule(ctx: _Ctx, spec: ScenarioSpec, k: str, rs: RuleSpec, grid: Any, users: list[Any],
+                          x0: np.ndarray, formula: str) -> Any:
+    """The rule ``formula`` whose non-violating states cost ``severity · w`` (``w`` the risk-field overlap)."""
+    from riskltl.vehicle.risk_field import GaussianRiskField
+    from riskltl.worlds.collision import collision_rule
+
     j = [u.name for u in users].index(rs.collision)
     uspec = spec.road_users[j]
     if isinstance(uspec, PedestrianSpec):
@@ -288,8 +372,7 @@ def _collision_rule(ctx: _Ctx, spec: ScenarioSpec, k: str, rs: RuleSpec, grid: A
     def ego_field(x: float, y: float, h: float, s: float, L: float = L, W: float = W) -> Any:
         return GaussianRiskField(x, y, h, s, length_m=L, width_m=W)
 
-    # the hit atom is carried by no state: a hit is the field's weight 1 (the full severity)
-    return _wrap(ctx, k, collision_rule, grid, users, j, rs.severity, formula="G true", name=rs.name or rs.formula,
+    return _wrap(ctx, k, collision_rule, grid, users, j, rs.severity, formula=formula, name=rs.name or rs.formula,
                  ego_heading_rad=heading, ego_speed_mps=rs.ego_speed_mps, user_speed_mps=us,
                  ego_field=ego_field, user_field=user_field)
 

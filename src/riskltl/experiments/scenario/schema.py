@@ -23,6 +23,7 @@ __all__ = [
     "PedestrianSpec",
     "TrafficLightSpec",
     "VehicleUserSpec",
+    "ZoneSpec",
     "RoadUserSpec",
     "GoalSpec",
     "RuleSpec",
@@ -112,6 +113,9 @@ class AbstractionSpec:
         "or expert distribution (e.g. a `stay` that may roll one cell forward).")
     step_s: float = _opt(1.0, "Duration of one abstraction (planning) step; road-user chains use it too.", "s")
     blocked_labels: list[str] = _opt([], "Cells carrying one of these labels are impassable (never entered).")
+    no_jump_labels: list[str] = _opt(
+        [], "A move whose straight path passes over a cell carrying one of these labels, without starting or "
+        "ending in such a cell, is unavailable there (moves land without visiting the cells in between).")
     off_map: Literal["block", "stay"] = _opt(
         "block", "`block`: a move whose target is off the grid or blocked is unavailable; `stay`: it stays.")
     n_samples: int = _opt(2000, "Computed model: samples per move.", ge=1)
@@ -165,10 +169,13 @@ class TrafficLightSpec:
     p_red_to_green: float | None = _opt(None, "Chain: switching probability out of red per step.", "1", ge=0, le=1)
     green_label: str = _opt("g", "Atom true while green.")
     position: list[float] | None = _opt(None, "Where the light stands `[x, y]` (pictures).", "m", length=2)
-    model: Literal["memoryless", "phase-clock"] = _opt(
-        "memoryless", "Planning chain: `memoryless` (green/red states with geometric sojourns, the paper's) or "
+    model: Literal["memoryless", "phase-clock", "phase-bins"] = _opt(
+        "memoryless", "Planning chain: `memoryless` (green/red states with geometric sojourns, the paper's), "
         "`phase-clock` (one state per planning step of the known cycle, deterministic; durations and offset "
-        "must be whole multiples of the step).")
+        "must be whole multiples of the step) or `phase-bins` (each phase cut into bins of `bin_s`, left "
+        "with probability step / bin length: how far the phase has run, to a bin).")
+    bin_s: float | None = _opt(None, "Bin length of `model = \"phase-bins\"` (required there, refused otherwise).",
+                               "s", gt=0)
 
 
 @dataclass(kw_only=True)
@@ -188,11 +195,45 @@ class VehicleUserSpec:
                            "once this one is gone (a stream of traffic; 0: `gone` is absorbing).", "1", ge=0, le=1)
     length_m: float = _opt(4.5, "Body length (risk field, pictures).", "m", gt=0)
     width_m: float = _opt(1.8, "Body width (risk field, pictures).", "m", gt=0)
+    collision_label: str | None = _opt(
+        None, "Atom of the composed state that holds where the ego's cell meets this vehicle's body (its lane "
+        "stretch, grown by half the ego's width; riskltl.vehicle.occupancy), e.g. `v` for the paper's `G !v`.")
 
 
-RoadUserSpec = Union[PedestrianSpec, TrafficLightSpec, VehicleUserSpec]
+@dataclass(kw_only=True)
+class ZoneSpec:
+    """`kind = "zone"`: a conflict zone of the ego's corridor, whatever traffic fills it (docs/road_users.md);
+    chain `clear, arrive_1…arrive_K, occupied_moving, occupied_stopped`, label `v_<name>` while occupied."""
+
+    kind: Literal["zone"] = _req("Road-user kind.")
+    name: str = _req("Unique name.")
+    rect: list[float] | None = _opt(None, "The zone as a rectangle `[x_min, x_max, y_min, y_max]` (give `rect` or "
+                                    "`polygon`).", "m", length=4)
+    polygon: list[list[float]] | None = _opt(None, "The zone as a polygon, `[x, y]` vertices (at least 3).", "m")
+    n_arrival_bins: int = _opt(3, "`K`, the number of time-to-arrival bins.", ge=1)
+    bin_s: float | None = _opt(None, "Width of one arrival bin; default `abstraction.step_s`.", "s", gt=0)
+    stopped_speed_mps: float = _opt(0.5, "A vehicle at or below this speed is standing.", "m/s", ge=0)
+    margin_m: float = _opt(0.0, "A vehicle within this distance of the zone counts as inside (its body reaches in).",
+                           "m", ge=0)
+    chain: str = _opt("prior", "The chain: `prior` (structural, `p_arrive`, `p_clear`, `p_stop`) or a calibration "
+                      "file (`riskltl calibrate`; a path relative to the scenario file, or a bundled data file) "
+                      "holding a chain of this zone's name.")
+    p_arrive: float = _opt(0.1, "Prior: probability per step that a clear zone sees an arrival.", "1", ge=0, le=1)
+    p_clear: float = _opt(0.5, "Prior: probability per step that an occupied zone clears.", "1", ge=0, le=1)
+    p_stop: float = _opt(0.1, "Prior: probability per step that a moving occupant stops.", "1", ge=0, le=1)
+    min_probability: float = _opt(0.0, "Planning sparsity: transitions below this probability are dropped and the "
+                                  "row renormalised (the loop rebuilds its product if the truth takes one).", "1",
+                                  ge=0, lt=0.5)
+    ego_regions: list[str] = _opt(
+        [], "Ego regions of an ego-conditioned chain: map labels; an ego cell is in region `k` (1-based) if it "
+        "carries the `k`-th label (the first that matches), else in region 0 (`other`). Must match the "
+        "calibration file's regions (`other`, then these labels).")
+    label: str | None = _opt(None, "The occupied atom; default `v_<name>`.")
+
+
+RoadUserSpec = Union[PedestrianSpec, TrafficLightSpec, VehicleUserSpec, ZoneSpec]
 _USER_KINDS: dict[str, type] = {"pedestrian": PedestrianSpec, "traffic_light": TrafficLightSpec,
-                                "vehicle": VehicleUserSpec}
+                                "vehicle": VehicleUserSpec, "zone": ZoneSpec}
 
 
 @dataclass(kw_only=True)
@@ -344,11 +385,24 @@ class SumoSpec:
     step_length_s: float | None = _opt(None, "SUMO's step; default (and required) `simulation.dt_s`.", "s", gt=0)
     signal_offset_s: float = _opt(0.0, "Added to the light's `offset_s` when its program starts in SUMO "
                                   "(0: planner and world agree).", "s")
+    clearance_s: float = _opt(0.0, "intersection: all-red clearance; > 0 splits our red into all red, the crossing "
+                              "road's green, its yellow and all red (this long each).", "s", ge=0)
+    cross_stop_offset_m: float = _opt(0.0, "intersection: the crossing road's stop lines this far back from the "
+                                      "junction (room for the ego's left turn).", "m", ge=0)
     conflict_zones: dict[str, list[list[float]]] = _opt(
         {}, "Per `vehicle` road user: rectangles `[x_lo, x_hi, y_lo, y_hi]` where SUMO's traffic meets the "
         "ego: SUMO's vehicle that reaches it first is the road user's state.", "m")
     waiting_radius_m: float = _opt(4.0, "A person who has not crossed yet within this distance of a crosswalk "
                                    "end is our pedestrian's `waiting` state.", "m", ge=0)
+    pedestrian_stream: dict[str, dict[str, float]] = _opt(
+        {}, "crossing: our pedestrian's chain as SUMO's stream of persons (states `off`, `clear_1..J`: the "
+        "crosswalk empty and the next person steps on in j steps, `busy_1..K`: occupied and clear in k steps), "
+        "transition probabilities per state, estimated from SUMO's traffic on calibration seeds "
+        "(`riskltl.worlds.sumo.stream.estimate_stream`); empty: the scenario's own chain.", "1")
+    walking_speed_mps: float | None = _opt(None, "crossing, with `pedestrian_stream`: the persons' mean walking "
+                                           "speed in SUMO (measured); default `pedestrian_speed_mps`.", "m/s", gt=0)
+    walking_area_s: float = _opt(0.0, "crossing, with `pedestrian_stream`: time a person takes on a walking area "
+                                 "from the sidewalk to the crosswalk (measured).", "s", ge=0)
     cache_dir: str | None = _opt(None, "Network cache; default `$RISKLTL_CACHE/sumo` or `~/.cache/riskltl/sumo`.")
 
 

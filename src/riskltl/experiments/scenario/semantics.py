@@ -27,6 +27,7 @@ from riskltl.experiments.scenario.schema import (
     ScenarioSpec,
     SynthesisSpec,
     TrafficLightSpec,
+    ZoneSpec,
 )
 
 __all__ = ["validate", "MAX_GRID_CELLS"]
@@ -210,6 +211,8 @@ def _check_abstraction_numbers(ctx: _Ctx, a: AbstractionSpec) -> None:
         raise ctx.error("abstraction.step_s", f"expected a step > 0 s, got {a.step_s}")
     for i, lab in enumerate(a.blocked_labels):
         _check_atom(ctx, f"abstraction.blocked_labels.{i}", lab)
+    for i, lab in enumerate(a.no_jump_labels):
+        _check_atom(ctx, f"abstraction.no_jump_labels.{i}", lab)
 
 
 # ------------------------------------------------------- ego and road users
@@ -243,9 +246,27 @@ def _check_road_users(ctx: _Ctx, spec: ScenarioSpec) -> dict[str, Any]:
             _check_atom(ctx, f"{k}.label", u.label)
         elif isinstance(u, TrafficLightSpec):
             _check_atom(ctx, f"{k}.green_label", u.green_label)
+        elif isinstance(u, ZoneSpec):
+            _check_zone(ctx, k, u)
         elif u.label is not None:
             _check_atom(ctx, f"{k}.label", u.label)
     return users
+
+
+def _check_zone(ctx: _Ctx, k: str, u: ZoneSpec) -> None:
+    """A zone: exactly one of rect and polygon, inside the map; its atoms."""
+    if (u.rect is None) == (u.polygon is None):
+        raise ctx.error(k, f"zone {u.name!r}: give exactly one of 'rect' and 'polygon'")
+    if u.rect is not None and not (u.rect[0] < u.rect[1] and u.rect[2] < u.rect[3]):
+        raise ctx.error(f"{k}.rect", f"expected [x_min, x_max, y_min, y_max] with min < max, got {u.rect}")
+    if u.polygon is not None and (len(u.polygon) < 3 or any(len(p) != 2 for p in u.polygon)):
+        raise ctx.error(f"{k}.polygon", "expected at least 3 [x, y] vertices")
+    if u.label is not None:
+        _check_atom(ctx, f"{k}.label", u.label)
+    for j, lab in enumerate(u.ego_regions):
+        _check_atom(ctx, f"{k}.ego_regions.{j}", lab)
+    if u.p_clear + u.p_stop > 1:
+        raise ctx.error(f"{k}.p_stop", f"p_clear + p_stop must be <= 1, got {u.p_clear} + {u.p_stop}")
 
 
 # ------------------------------------------------------------ goal and rules
@@ -280,8 +301,8 @@ def _check_formulas(ctx: _Ctx, spec: ScenarioSpec, users: dict[str, Any]) -> Non
         f = _check_formula(ctx, f"{k}.formula", rule.formula, "safety")
         _check_severity(ctx, k, rule)
         if rule.collision is not None:
-            if rule.collision not in users or isinstance(users[rule.collision], TrafficLightSpec):
-                known = [n for n, u in users.items() if not isinstance(u, TrafficLightSpec)]
+            if rule.collision not in users or isinstance(users[rule.collision], (TrafficLightSpec, ZoneSpec)):
+                known = [n for n, u in users.items() if not isinstance(u, (TrafficLightSpec, ZoneSpec))]
                 raise ctx.error(f"{k}.collision", f"no pedestrian or vehicle named {rule.collision!r}; "
                                 f"known: {', '.join(known) or '(none)'}")
             if not (isinstance(f, Always) and isinstance(f.arg, Not) and isinstance(f.arg.arg, Atom)):
@@ -358,7 +379,8 @@ def _check_sumo(ctx: _Ctx, spec: ScenarioSpec) -> None:
             raise ctx.error(f"sumo.{name}", f"expected [low, high] with low < high, got {pair}")
     if m.crosswalk_x_m is not None and not (m.road_x_m[0] < m.crosswalk_x_m[0] and m.crosswalk_x_m[1] < m.road_x_m[1]):
         raise ctx.error("sumo.crosswalk_x_m", f"expected inside road_x_m {m.road_x_m}, got {m.crosswalk_x_m}")
-    known = ("north", "south", "east", "west") if m.layout == "intersection" else ("east", "west")
+    known = tuple(f"{d}{t}" for d in ("north", "south", "east", "west") for t in ("", "_left", "_right")
+                  if f"{d}{t}" not in ("north_left", "north_right")) if m.layout == "intersection" else ("east", "west")
     for k, v in m.vehicles_per_hour.items():
         if k not in known:
             raise ctx.error(f"sumo.vehicles_per_hour.{k}", f"expected a direction of travel of the {m.layout}: "
