@@ -550,6 +550,64 @@ def evaluate(scenarios: tuple[str, ...], sim: str, seeds: int, first_seed: int, 
                                    f"their errors are in {report}")
 
 
+@cli.command()
+@click.argument("scenario")
+@click.option("--sim", type=click.Choice(["highway", "builtin"]), default="highway", show_default=True,
+              help="highway: highway-env holds the truth (extra riskltl[highway]); builtin: our own simulation.")
+@click.option("--seeds", "seeds_text", required=True, metavar="A-B",
+              help="Calibration seeds, inclusive (keep them apart from the evaluation seeds 0-99, e.g. 1000-1049).")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="The calibration file written (JSON).")
+@click.option("--planner", type=click.Choice(["riskltl", "idm", "hold"]), default="riskltl", show_default=True,
+              help="Who drives the ego in the calibration episodes: the risk-aware planner, highway-env's IDM "
+                   "(highway only), or nobody (hold: the ego stands where the scenario starts it).")
+@click.option("--merge", type=click.Path(dir_okay=False, exists=True), default=None,
+              help="Add the counts of an earlier calibration file (same chains, states and regions).")
+@click.option("--prior", is_flag=True,
+              help="Drive with the zones' structural priors (a scenario whose calibration file is not there yet).")
+@click.option("--alpha", type=float, default=0.5, show_default=True,
+              help="Dirichlet prior per transition (> 0) of the estimate: T = (n + alpha) / (n_row + alpha |S|).")
+@click.option("--jobs", type=int, default=1, show_default=True, help="Worker processes.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VALUE",
+              help="Override a scenario key in every episode (repeatable), as for `riskltl run`.")
+def calibrate(scenario: str, sim: str, seeds_text: str, out: str, planner: str, merge: str | None, prior: bool,
+              alpha: float, jobs: int, overrides: tuple[str, ...]) -> None:
+    """Count the chains of SCENARIO's conflict zones and pedestrians on calibration episodes.
+
+    Drives one closed-loop episode per seed, records every zone's and pedestrian's perceived
+    chain state (and the ego's region, for zones with ego_regions) and writes OUT, a
+    riskltl-calibration file: per chain the transition counts, the per-row counts and the
+    prior alpha. A zone reads it with `chain = "<file>"` (docs/road_users.md).
+
+    \b
+    Examples (the bundled highway_turn calibration, docs/road_users.md):
+      riskltl calibrate highway_turn --seeds 1000-1029 --planner hold --prior \
+          --set "ego.start=[2.0, -16.0, 1.5707963, 0.0]" --out out/hold.json
+      riskltl calibrate highway_turn --seeds 1030-1049 --planner idm --prior \
+          --merge out/hold.json --out out/turn_calibration.json
+    """
+    from riskltl.experiments.calibration import calibrate as _calibrate
+    from riskltl.experiments.calibration import parse_seeds
+
+    if jobs < 1:
+        raise click.UsageError(f"--jobs must be >= 1, got {jobs}")
+    if not alpha > 0:
+        raise click.UsageError(f"--alpha must be > 0, got {alpha}")
+    if planner == "idm" and sim != "highway":
+        raise click.UsageError("--planner idm is highway-env's own ego: it needs --sim highway")
+    seeds = parse_seeds(seeds_text)
+    if sim == "highway":
+        from riskltl.worlds.highway import require_highway
+
+        require_highway()
+    res = _calibrate(scenario, sim, seeds, out, planner=planner, overrides=overrides, prior=prior, alpha=alpha,
+                     jobs=jobs, merge=merge, progress=lambda line: click.echo(line, err=True))
+    for c in res["chains"]:
+        thin = sum(1 for counts in c["row_counts"].values() for n in counts if n < 10)
+        click.echo(f"  {c['name']}: {len(c['states'])} states, regions {c['regions']}, "
+                   f"{sum(sum(v) for v in c['row_counts'].values())} transitions, {thin} rows seen < 10 times")
+    click.echo(f"wrote {out}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``riskltl`` script."""
     cli.main(args=argv, prog_name="riskltl")

@@ -96,3 +96,21 @@ def test_chain_prior_estimate_and_conditioning():
         zone(transitions=np.eye(3))
     with pytest.raises(ModelError, match="polygon"):
         ConflictZone("z", [(0, 0), (1, 1)])
+
+
+def test_a_path_grazing_the_margin_band_arrives_when_it_enters_the_band():
+    # an arc that passes 0.07 m outside the zone's corner: within the 1.5 m margin it is inside
+    # (occupies), so its arrival is where it enters the band, not "never"
+    zone = ConflictZone("z", [(-11, 0), (0, 0), (0, 4), (-11, 4)], step_s=1.0, n_arrival_bins=3, bin_s=2.0,
+                        margin_m=1.5)
+    c, r = np.array([11.0, 11.0]), 13.0   # the left turn from the north arm to the east (highway-env)
+    ang = np.linspace(np.pi, 1.5 * np.pi, 400)
+    arc = [tuple(c + r * np.array([np.cos(a), np.sin(a)])) for a in ang]
+    start = ZoneVehicle(arc[0][0], arc[0][1], -np.pi / 2, 5.0, tuple(arc[1:]))
+    band = [k for k, p in enumerate(arc) if zone.occupies(ZoneVehicle(p[0], p[1], 0.0, 5.0))]
+    assert band and not zone.occupies(start)
+    along = float(np.sum(np.hypot(*np.diff(np.array(arc[: band[0] + 1]), axis=0).T)))
+    assert zone.arrival_s(start) == pytest.approx(along / 5.0, abs=0.011)  # the arc is sampled every 5 cm
+    # without the margin the same arc never reaches the zone
+    bare = ConflictZone("z", zone.polygon, step_s=1.0, n_arrival_bins=3, bin_s=2.0)
+    assert bare.arrival_s(start) == np.inf

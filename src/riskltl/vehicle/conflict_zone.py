@@ -38,9 +38,10 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
+import scipy.sparse as sp
 
 from riskltl.errors import ModelError
-from riskltl.vehicle.road_user import ChainData, RoadUser, _chain, _positive, _probability
+from riskltl.vehicle.road_user import ChainData, ConditionedChainData, RoadUser, _chain, _positive, _probability
 from riskltl.vehicle.semantic_map import _check_atom
 
 __all__ = ["ConflictZone", "ZoneVehicle"]
@@ -133,6 +134,14 @@ class ConflictZone(RoadUser):
         an occupied zone clears (0.5), that a moving occupant stops (0.1).
     label
         The occupied label (default ``v_<name>``).
+    min_probability
+        Planning sparsity: transition probabilities below this (default 0: none) are dropped and
+        the row renormalised (an estimate with a prior ``α > 0`` is dense; the closed loop
+        rebuilds its product when the truth takes a dropped transition). The largest entry of
+        a row is always kept.
+    region_of_ego_state
+        ``ρ``, one region index per ego state, for an estimate with several ego regions
+        (:meth:`set_ego_regions`); the chain is then an ego-conditioned one.
     """
 
     def __init__(
@@ -149,6 +158,8 @@ class ConflictZone(RoadUser):
         p_clear: float = 0.5,
         p_stop: float = 0.1,
         label: str | None = None,
+        min_probability: float = 0.0,
+        region_of_ego_state: Sequence[int] | np.ndarray | None = None,
     ) -> None:
         super().__init__(name, step_s)
         w = self._what()
@@ -176,6 +187,12 @@ class ConflictZone(RoadUser):
             raise ModelError(f"{w}: p_clear + p_stop must be <= 1, got {self.p_clear} + {self.p_stop}")
         self.label = _check_atom(w, f"v_{name}" if label is None else label)
         self.transitions = self._check_transitions(transitions)
+        self.min_probability = _probability(f"{w}: min_probability", min_probability)
+        if self.min_probability >= 0.5:
+            raise ModelError(f"{w}: min_probability must be < 0.5, got {min_probability!r}")
+        self.region_of_ego_state: np.ndarray | None = None
+        if region_of_ego_state is not None:
+            self.set_ego_regions(region_of_ego_state)
         self.vehicles: list[ZoneVehicle] = []
 
     # ------------------------------------------------------------ chain
@@ -238,10 +255,57 @@ class ConflictZone(RoadUser):
             raise ModelError(f"{self._what()}: the estimate has {T.num_regions} ego regions; use conditioned_chain")
         return np.asarray(T.transitions[0])
 
+    @property
+    def num_regions(self) -> int:
+        """``R``, the number of ego regions of the chain (1 unless an estimate has several)."""
+        T = self.transitions
+        return 1 if T is None or isinstance(T, np.ndarray) else int(T.num_regions)
+
+    def region_names(self) -> tuple[str, ...]:
+        """Names of the ego regions (``("all",)`` for an unconditioned chain)."""
+        T = self.transitions
+        return ("all",) if T is None or isinstance(T, np.ndarray) else tuple(T.regions)
+
+    def set_ego_regions(self, region_of_ego_state: Sequence[int] | np.ndarray) -> None:
+        """Set ``ρ``: one region index in ``[0, R)`` per ego state."""
+        w = self._what()
+        rho = np.asarray(region_of_ego_state)
+        if rho.ndim != 1 or rho.size == 0 or not np.issubdtype(rho.dtype, np.integer):
+            raise ModelError(f"{w}: region_of_ego_state must be a non-empty 1-D integer array, got {rho.dtype} "
+                             f"of shape {rho.shape}")
+        if rho.min() < 0 or rho.max() >= self.num_regions:
+            raise ModelError(f"{w}: region_of_ego_state holds {int(rho.min())}..{int(rho.max())}, the chain has "
+                             f"{self.num_regions} ego region(s) {list(self.region_names())}")
+        self.region_of_ego_state = rho.astype(np.int64)
+
+    def kernels(self) -> list[np.ndarray]:
+        """The planning kernels, one ``(S, S)`` per ego region, after :attr:`min_probability`."""
+        T = self.transitions
+        mats = [self.matrix()] if T is None or isinstance(T, np.ndarray) else [np.asarray(m) for m in T.transitions]
+        return [self._sparsify(m) for m in mats]
+
+    def _sparsify(self, T: np.ndarray) -> np.ndarray:
+        if self.min_probability <= 0:
+            return T
+        keep = T >= self.min_probability
+        keep[np.arange(len(T)), np.argmax(T, axis=1)] = True
+        out = np.where(keep, T, 0.0)
+        return out / out.sum(axis=1, keepdims=True)
+
     def chain_data(self) -> ChainData:
-        T = self.matrix()
-        rows = [{j: float(T[i, j]) for j in np.flatnonzero(T[i])} for i in range(self.num_states)]
-        return _chain(rows, self.perceive(), self._labels(), self.state_names(), self.name)
+        mats = self.kernels()
+        labels, names, init = self._labels(), self.state_names(), self.perceive()
+        rows = [{j: float(mats[0][i, j]) for j in np.flatnonzero(mats[0][i])} for i in range(self.num_states)]
+        base = _chain(rows, init, labels, names, self.name)
+        if len(mats) == 1:
+            return base
+        if self.region_of_ego_state is None:
+            raise ModelError(f"{self._what()}: the chain has {len(mats)} ego regions {list(self.region_names())}; "
+                             "set the region of every ego state (set_ego_regions) or use conditioned_chain")
+        return ConditionedChainData(base.transitions, base.initial, base.labels, base.state_names, base.name,
+                                    transitions_by_region=tuple(sp.csr_array(m) for m in mats),
+                                    region_of_ego_state=self.region_of_ego_state,
+                                    region_names=self.region_names())
 
     def conditioned_chain(self, region_of_ego_state: Sequence[int] | np.ndarray) -> Any:
         """The ego-conditioned chain (:class:`~riskltl.mdp.conditioned.ConditionedChain`) of an estimate."""
@@ -288,7 +352,13 @@ class ConflictZone(RoadUser):
 
     def arrival_s(self, v: ZoneVehicle) -> float:
         """Time [s] until the vehicle reaches the zone along its route (or its heading); ``inf`` if never
-        within the horizon or standing."""
+        within the horizon or standing.
+
+        With ``margin_m > 0`` the vehicle arrives where its path first comes within ``margin_m`` of
+        the zone (the band where :meth:`occupies` counts it inside), also on a path that only grazes
+        the band; a path that crosses the zone's boundary arrives ``margin_m`` before the crossing
+        at the latest.
+        """
         if v.speed_mps <= self.stopped_speed_mps:
             return math.inf
         reach = v.speed_mps * self.horizon_s + self.margin_m
@@ -296,20 +366,34 @@ class ConflictZone(RoadUser):
         if v.route:
             pts += [np.asarray(p, dtype=float) for p in v.route]
         else:
-            pts.append(pts[0] + reach * np.array([math.cos(v.heading_rad), math.sin(v.heading_rad)]))
+            n = max(1, math.ceil(reach))       # the heading ray, every metre or less
+            d = np.array([math.cos(v.heading_rad), math.sin(v.heading_rad)])
+            pts += [pts[0] + (k * reach / n) * d for k in range(1, n + 1)]
         travelled = 0.0
         for a, b in zip(pts[:-1], pts[1:]):
             seg = float(np.hypot(*(b - a)))
             if seg <= 0:
                 continue
+            hits = []
             t = _first_hit(a, b, self.polygon)
             if t is not None:
-                dist = max(0.0, travelled + t * seg - self.margin_m)
-                return dist / v.speed_mps
+                hits.append(travelled + t * seg - self.margin_m)
+            if self.margin_m > 0 and self._within_margin(b):
+                lo, hi = 0.0, 1.0
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if self._within_margin(a + mid * (b - a)) else (mid, hi)
+                hits.append(travelled + hi * seg)
+            if hits:
+                return max(0.0, min(hits)) / v.speed_mps
             travelled += seg
             if travelled > reach:
                 break
         return math.inf
+
+    def _within_margin(self, p: np.ndarray) -> bool:
+        return _inside(self.polygon, float(p[0]), float(p[1])) or \
+            self._boundary_distance(float(p[0]), float(p[1])) <= self.margin_m
 
     def perceive_vehicles(self, vehicles: Sequence[ZoneVehicle | Sequence[float]]) -> int:
         """The zone's chain state for these vehicles (see the module docstring)."""

@@ -40,12 +40,15 @@ import numpy as np
 
 from riskltl.errors import ModelError
 
-__all__ = ["EstimatedChain", "estimate_chain", "DEFAULT_ALPHA", "CHAIN_FORMAT"]
+__all__ = ["EstimatedChain", "estimate_chain", "calibration_document", "load_chains", "DEFAULT_ALPHA", "CHAIN_FORMAT",
+           "CALIBRATION_FORMAT"]
 
 #: Default symmetric Dirichlet prior per transition (Jeffreys' prior).
 DEFAULT_ALPHA = 0.5
 #: Name of the file format of :meth:`EstimatedChain.to_json`.
 CHAIN_FORMAT = "riskltl-chain"
+#: Name of the file format of :func:`calibration_document` (several chains and their provenance).
+CALIBRATION_FORMAT = "riskltl-calibration"
 _VERSION = 1
 
 
@@ -223,6 +226,48 @@ class EstimatedChain:
         except OSError as exc:
             raise ModelError(f"{path}: cannot read the chain file: {exc.strerror}") from None
         return cls.from_json(text, source=str(path))
+
+
+def calibration_document(chains: Sequence[EstimatedChain], **about: Any) -> dict[str, Any]:
+    """A ``riskltl-calibration`` version 1 document: several chains and what produced them.
+
+    ``about`` holds the provenance (scenario, simulator, seeds, planner, ...), kept as given.
+    """
+    names = [c.name for c in chains]
+    if len(set(names)) != len(names):
+        raise ModelError(f"calibration_document: chain names must be unique, got {names}")
+    return {"format": CALIBRATION_FORMAT, "version": _VERSION, **about, "chains": [c.to_dict() for c in chains]}
+
+
+def load_chains(path: str | Path) -> dict[str, EstimatedChain]:
+    """The chains of a ``riskltl-calibration`` file (by name), or the one chain of a ``riskltl-chain`` file.
+
+    Errors (:class:`~riskltl.errors.ModelError`) name the file and the key.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read the calibration file: {exc.strerror}") from None
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: not JSON: {exc}") from None
+    if isinstance(d, dict) and d.get("format") == CHAIN_FORMAT:
+        c = EstimatedChain.from_json(d, source=str(path))
+        return {c.name: c}
+    if not isinstance(d, dict) or d.get("format") != CALIBRATION_FORMAT:
+        got = d.get("format") if isinstance(d, dict) else type(d).__name__
+        raise ModelError(f"{path}: key 'format' must be {CALIBRATION_FORMAT!r} or {CHAIN_FORMAT!r}, got {got!r}")
+    if d.get("version") != _VERSION:
+        raise ModelError(f"{path}: key 'version' must be {_VERSION}, got {d.get('version')!r}")
+    chains = d.get("chains")
+    if not isinstance(chains, list):
+        raise ModelError(f"{path}: key 'chains' must be a list of {CHAIN_FORMAT!r} documents")
+    out: dict[str, EstimatedChain] = {}
+    for k, c in enumerate(chains):
+        est = EstimatedChain.from_json(c, source=f"{path} [chains.{k}]")
+        out[est.name] = est
+    return out
 
 
 def _int_sequence(seq: Any, what: str, hi: int) -> np.ndarray:

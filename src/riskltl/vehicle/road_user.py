@@ -52,6 +52,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 from typing import Any, Sequence, cast
 
 import numpy as np
@@ -60,7 +61,7 @@ import scipy.sparse as sp
 from riskltl.errors import ModelError
 from riskltl.vehicle.semantic_map import _check_atom
 
-__all__ = ["ChainData", "RoadUser", "TrafficLight", "Pedestrian", "OncomingVehicle", "Polyline", "rebuild_as"]
+__all__ = ["ChainData", "ConditionedChainData", "RoadUser", "TrafficLight", "Pedestrian", "OncomingVehicle", "Polyline", "rebuild_as"]
 
 Pose = tuple[float, float, float]
 
@@ -121,6 +122,37 @@ class ChainData:
         return MarkovChain(
             self.transitions, initial=self.initial, labels=self.labels, state_names=self.state_names, name=self.name
         )
+
+
+@dataclass(frozen=True, eq=False)
+class ConditionedChainData(ChainData):
+    """A planning chain whose kernel depends on the ego's region (SPEC §7), as plain data.
+
+    :attr:`transitions` is region 0's kernel (what a reader that ignores the conditioning sees);
+    :meth:`to_markov_chain` gives the :class:`~riskltl.mdp.conditioned.ConditionedChain`, which
+    :func:`riskltl.mdp.model.compose` composes exactly.
+
+    Attributes
+    ----------
+    transitions_by_region
+        ``R`` row-stochastic ``(S, S)`` :class:`scipy.sparse.csr_array`.
+    region_of_ego_state
+        ``ρ``: the region index of every ego state (``int64``, length = the ego MDP's states).
+    region_names
+        One name per region.
+    """
+
+    transitions_by_region: tuple[sp.csr_array, ...] = ()
+    region_of_ego_state: np.ndarray = dataclass_field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    region_names: tuple[str, ...] = ()
+
+    def to_markov_chain(self) -> Any:
+        """The chain as a :class:`riskltl.mdp.conditioned.ConditionedChain`."""
+        from riskltl.mdp.conditioned import ConditionedChain
+
+        return ConditionedChain(list(self.transitions_by_region), self.region_of_ego_state, initial=self.initial,
+                                labels=self.labels, state_names=self.state_names, name=self.name,
+                                region_names=self.region_names or None)
 
 
 def _chain(rows: list[dict[int, float]], initial: int, labels: list[frozenset[str]], names: list[str], name: str) -> ChainData:
@@ -262,7 +294,13 @@ class TrafficLight(RoadUser):
         sojourns, for a light of unknown timing) or ``"phase-clock"`` (the cycle's clock: state
         ``k`` covers cycle time ``[k·step_s, (k+1)·step_s)``, successor ``k+1 mod N``; the
         durations and the offset must then be whole multiples of ``step_s``, so that every
-        state has one phase and the label is exact at every control step).
+        state has one phase and the label is exact at every control step) or ``"phase-bins"``
+        (each phase cut into ``ceil(duration / bin_s)`` bins of equal length, a bin left with
+        probability ``min(1, step_s / bin length)`` per step: the planner knows how far the phase
+        has run, to a bin, at the cost of a few chain states; with ``bin_s >= `` every duration it
+        is the memoryless chain, with ``bin_s = step_s`` on a cycle of whole steps the phase clock).
+    bin_s
+        Bin length [s] of the ``"phase-bins"`` model (required there, refused otherwise).
 
     Examples
     --------
@@ -273,9 +311,12 @@ class TrafficLight(RoadUser):
     (('green_0', 'green_1', 'red_0', 'red_1', 'red_2'), 1)
     >>> clock.chain_data().transitions.toarray()[1].tolist()
     [0.0, 0.0, 1.0, 0.0, 0.0]
+    >>> bins = TrafficLight("l", green_s=30, red_s=14, bin_s=10, model="phase-bins", offset_s=25)
+    >>> bins.chain_data().state_names, bins.perceive()
+    (('green_0', 'green_1', 'green_2', 'red_0', 'red_1'), 2)
     """
 
-    MODELS = ("memoryless", "phase-clock")
+    MODELS = ("memoryless", "phase-clock", "phase-bins")
 
     def __init__(
         self,
@@ -291,12 +332,17 @@ class TrafficLight(RoadUser):
         green_label: str = "g",
         position_xy: tuple[float, float] | None = None,
         model: str = "memoryless",
+        bin_s: float | None = None,
     ) -> None:
         super().__init__(name, step_s)
         w = self._what()
         if model not in self.MODELS:
             raise ModelError(f"{w}: model must be one of {', '.join(self.MODELS)}, got {model!r}")
         self.model = model
+        if (bin_s is None) != (model != "phase-bins"):
+            raise ModelError(f"{w}: bin_s is required by model='phase-bins' and applies to it only; "
+                             f"got model={model!r}, bin_s={bin_s!r}")
+        self.bin_s = None if bin_s is None else _positive(f"{w}: bin_s", bin_s)
         self.green_s = _positive(f"{w}: green_s", green_s)
         self.red_s = _positive(f"{w}: red_s", red_s)
         try:
@@ -319,7 +365,7 @@ class TrafficLight(RoadUser):
         self.p_yellow_to_red = (
             default(p_yellow_to_red, self.yellow_s, "p_yellow_to_red") if self.has_yellow else 1.0
         )
-        if model == "phase-clock":
+        if model in ("phase-clock", "phase-bins"):
             self._check_clock(p_green_to_next, p_yellow_to_red, p_red_to_green)
 
     def _check_clock(self, *probabilities: float | None) -> None:
@@ -327,7 +373,9 @@ class TrafficLight(RoadUser):
         w = self._what()
         if any(p is not None for p in probabilities):
             raise ModelError(f"{w}: switching probabilities apply to model='memoryless' only; the phase clock "
-                             "is deterministic")
+                             "is deterministic and the phase bins follow from bin_s")
+        if self.model == "phase-bins":
+            return
         for what, v in (("green_s", self.green_s), ("yellow_s", self.yellow_s), ("red_s", self.red_s),
                         ("offset_s", self.offset_s)):
             k = round(v / self.step_s)
@@ -380,9 +428,44 @@ class TrafficLight(RoadUser):
         labels = [frozenset({self.green_label}) if k < ng else frozenset() for k in range(n)]
         return _chain(rows, self._clock_state(0.0), labels, names, self.name)
 
+    def _phase_bins(self) -> list[tuple[str, float, int]]:
+        """``(phase, duration [s], bins)`` of the cycle's phases (``"phase-bins"`` model)."""
+        b = float(self.bin_s or self.cycle_s)  # the constructor requires bin_s for this model
+        phases = [("green", self.green_s)] + ([("yellow", self.yellow_s)] if self.has_yellow else []) + [
+            ("red", self.red_s)]
+        return [(ph, d, max(1, math.ceil(d / b - 1e-9))) for ph, d in phases]
+
+    def _bin_state(self, time_s: float) -> int:
+        """Bin state at ``time_s`` [s]: the phase's bin that ``t + offset_s`` is in."""
+        u = (float(time_s) + self.offset_s) % self.cycle_s
+        first = 0
+        for _, d, n in self._phase_bins():
+            if u < d:
+                return first + min(n - 1, int(math.floor(u / (d / n) + 1e-9)))
+            u -= d
+            first += n
+        return first - 1  # rounding at the cycle's end: the last bin
+
+    def _bins_chain(self) -> ChainData:
+        spec = self._phase_bins()
+        names = [f"{ph}_{i}" for ph, _, n in spec for i in range(n)]
+        rows: list[dict[int, float]] = []
+        labels: list[frozenset[str]] = []
+        k = 0
+        for ph, d, n in spec:
+            p = min(1.0, self.step_s / (d / n))
+            for _ in range(n):
+                nxt = (k + 1) % len(names)
+                rows.append({k: 1.0 - p, nxt: p} if p < 1.0 else {nxt: 1.0})
+                labels.append(frozenset({self.green_label}) if ph == "green" else frozenset())
+                k += 1
+        return _chain(rows, self._bin_state(0.0), labels, names, self.name)
+
     def chain_data(self) -> ChainData:
         if self.model == "phase-clock":
             return self._clock_chain()
+        if self.model == "phase-bins":
+            return self._bins_chain()
         names = self._names()
         g, r = 0, len(names) - 1
         pg, pr = self.p_green_to_next, self.p_red_to_green
@@ -397,6 +480,8 @@ class TrafficLight(RoadUser):
     def perceive(self, sim_state: Any = None) -> int:
         if self.model == "phase-clock":
             return self._clock_state(self.time_s)
+        if self.model == "phase-bins":
+            return self._bin_state(self.time_s)
         return self._names().index(self.phase())
 
     def position(self) -> tuple[float, float] | None:

@@ -46,6 +46,11 @@ def env_config(hw: HighwaySettings, kind: str, duration_s: float, setup: Callabl
         "screen_width": int(hw.screen_px[0]), "screen_height": int(hw.screen_px[1]),
         "scaling": float(hw.scaling_px_per_m), "offscreen_rendering": True,
         "show_trajectories": False, "real_time_rendering": False,
+        # nobody reads highway-env's observation (the loop reads the world's state itself); its stock
+        # Kinematics observation of 15 sorted vehicles (a pandas table per step, no random draws) cost
+        # half of each step's time. The time attribute costs nothing (and has no array space, so gymnasium's
+        # passive checker is off); the dynamics are the same.
+        "observation": {"type": "AttributesObservation", "attributes": ["time"]},
     }
     if hw.view_centre_m is not None:
         cfg["centering_position"] = [0.5, 0.5]
@@ -64,7 +69,7 @@ def make_env(kind: str, config: dict[str, Any], render: bool) -> Any:
 
     mode = "rgb_array" if render else None
     if kind == "intersection":
-        return gym.make("intersection-v2", render_mode=mode, config=config)
+        return gym.make("intersection-v2", render_mode=mode, config=config, disable_env_checker=True)
     cls = _env_classes()["straight"]
     return cls(config=config, render_mode=mode)
 

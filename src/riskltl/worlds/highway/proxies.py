@@ -4,22 +4,27 @@ This module owns :class:`HighwayPedestrian` (the chain is the model's; the walke
 the walker's true position projected on the path) and :class:`HighwayVehicle` (placed where it
 needs the same time to its conflict zone as the most imminent real vehicle,
 :class:`~riskltl.worlds.highway.traffic.TrafficMap`), and :func:`make_proxies`, which replaces a
-built scenario's road users by them (checking the ``conflict_zones``); lights stay our timers.
+built scenario's road users by them (checking the ``conflict_zones``); conflict zones become
+:class:`~riskltl.worlds.highway.zones.HighwayZone` (their state read from every real vehicle);
+lights stay our timers.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 
 from riskltl.errors import ScenarioError
+from riskltl.vehicle.conflict_zone import ConflictZone
 from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight, rebuild_as
 from riskltl.worlds.highway.frame import mirror
 from riskltl.worlds.highway.handle import SimHandle
 from riskltl.worlds.highway.settings import HighwaySettings
 from riskltl.worlds.highway.traffic import TrafficMap, checked_zone, path_entry_m
+from riskltl.worlds.highway.zones import HighwayZone
 
 __all__ = ["HighwayPedestrian", "HighwayVehicle", "Proxies", "make_proxies"]
 
@@ -125,8 +130,16 @@ def make_proxies(built_users: Sequence[Any], hw: HighwaySettings, sim: SimHandle
             v._entry_m = path_entry_m(v, zone)  # type: ignore[attr-defined]
             vehicles.append(v)
             users.append(v)
+        elif isinstance(u, ConflictZone):
+            z = copy.copy(u)
+            z.__class__ = HighwayZone
+            z.sim = sim  # type: ignore[attr-defined]
+            users.append(z)
         else:
             if isinstance(u, TrafficLight):
                 light = u
             users.append(u)
+    zones = [u for u in users if isinstance(u, HighwayZone)]
+    for z in zones:
+        z.shared_horizon_s = max(x.horizon_s for x in zones)
     return Proxies(users, light, vehicles)
