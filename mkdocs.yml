@@ -95,6 +95,7 @@ nav:
       - Performance: performance.md
       - Evaluation report: evaluation/report.md
       - SUMO evaluation report: evaluation/sumo/report.md
+      - SUMO evaluation report, seeds 2000–2099: evaluation/sumo/unseen/report.md
   - API reference:
       - Overview: api/index.md
       - riskltl: api/riskltl.md

@@ -212,8 +212,9 @@ def run_episode(task: Any) -> dict[str, Any]:
     elif task.sim == "sumo":
         from riskltl.worlds.sumo import run_sumo
 
-        res, _ = run_sumo(built, int(task.seed), task.planner, classic_p_max=p_max)
-        frames = []
+        res, sumo_world = run_sumo(built, int(task.seed), task.planner, classic_p_max=p_max, render=render,
+                                   frame_every=every)
+        frames = sumo_world.frames
     else:
         solve_fn = None
         if task.planner == "classic":

@@ -96,3 +96,20 @@ def test_builtin_and_sumo_take_the_same_decisions_with_a_light(tmp_path: Path) -
     assert len(a) == len(b) == n
     assert a == b
     assert {r["move"] for r in builtin.trace[:n]} >= {"stay"}  # it waited at the red light
+
+
+def test_rendered_frames_are_drawn_from_sumos_shapes() -> None:
+    """With render, a frame at reset and every frame_every steps; SUMO's vehicles appear in them."""
+    world = SumoWorld(Scenario.load(PED).build(), render=True, frame_every=10)
+    try:
+        world.reset(1000)
+        for _ in range(40):
+            world.step([1.0, 0.0])
+        seen = len(world.sim.traci.vehicle.getIDList())
+    finally:
+        world.close()
+    assert len(world.frames) == 5
+    h, w, c = world.frames[0].shape
+    assert c == 3 and h > 50 and w > 200 and all(f.shape == (h, w, c) for f in world.frames)
+    assert seen >= 1  # the ego and SUMO's traffic
+    assert any((a != b).any() for a, b in zip(world.frames, world.frames[1:]))  # the scene moves

@@ -21,7 +21,7 @@ from riskltl.errors import ScenarioError
 from riskltl.worlds.sumo.network import CROSSING_ROUTES, INTERSECTION_ROUTES, JUNCTION, ego_edges
 from riskltl.worlds.sumo.settings import SumoSettings
 
-__all__ = ["require_sumo", "demand_xml", "SumoHandle", "EGO_ID", "CROSSING_EDGE"]
+__all__ = ["require_sumo", "demand_xml", "SumoHandle", "EGO_ID", "CROSSING_EDGE", "WALKING_AREAS"]
 
 #: SUMO's id of our ego vehicle.
 EGO_ID = "ego"
@@ -54,6 +54,10 @@ def demand_xml(s: SumoSettings, ego_length_m: float, ego_width_m: float, horizon
     routes = INTERSECTION_ROUTES if s.layout == "intersection" else CROSSING_ROUTES
     lines += [f'  <route id="{k}" edges="{" ".join(v)}"/>' for k, v in routes.items()]
     lane = "0" if s.layout == "intersection" else "1"
+    unknown = sorted(set(s.vehicles_per_hour) - set(routes))
+    if unknown:
+        raise ScenarioError(f"[sumo] vehicles_per_hour.{unknown[0]}: no such flow in layout {s.layout!r}; "
+                            f"known: {', '.join(routes)}")
     for approach, per_h in sorted(s.vehicles_per_hour.items()):
         if per_h > 0:
             lines.append(f'  <flow id="f_{approach}" type="car" route="{approach}" begin="0" end="{end:g}" '
@@ -81,6 +85,8 @@ class SumoHandle:
         self.crossed: set[str] = set()
         self.on_crossing: list[str] = []
         self.near_crossing: list[str] = []
+        #: SUMO's time [s] at which each person not yet across stepped onto a walking area
+        self.walk_in: dict[str, float] = {}
 
     def start(self, net: Path, routes: Path, seed: int, step_s: float, extra: tuple[str, ...] = ()) -> None:
         """Start SUMO (closing one left open) at its time 0; our time 0 is after the first :meth:`step`
@@ -93,12 +99,12 @@ class SumoHandle:
         self.step_s = float(step_s)
         args = ["sumo", "-n", str(net), "-r", str(routes), "--step-length", f"{step_s:g}",
                 "--begin", "0", "--seed", str(int(seed)), "--no-step-log", "true",
-                "--no-warnings", "true", "--collision.check-junctions", "true", "--collision.action", "warn",
+                "--no-warnings", "true", "--collision.check-junctions", "true", "--collision.action", "warn", "--collision.mingap-factor", "0",
                 "--pedestrian.model", "striping", "--time-to-teleport", "-1", "--default.action-step-length",
                 f"{step_s:g}", *extra]
         ls.start(args)
         self.traci = ls
-        self.crossed, self.on_crossing, self.near_crossing = set(), [], []
+        self.crossed, self.on_crossing, self.near_crossing, self.walk_in = set(), [], [], {}
 
     def step(self, crosswalk_ends: tuple[tuple[float, float], tuple[float, float]] | None, radius_m: float) -> None:
         """One SUMO step; then who is on the crosswalk and who waits near its ends."""
@@ -110,7 +116,9 @@ class SumoHandle:
             if road == CROSSING_EDGE:
                 self.crossed.add(pid)
                 self.on_crossing.append(pid)
-            elif pid not in self.crossed and crosswalk_ends is not None:
+            elif road in WALKING_AREAS and pid not in self.crossed:
+                self.walk_in.setdefault(pid, float(t.simulation.getTime()))
+            if road != CROSSING_EDGE and pid not in self.crossed and crosswalk_ends is not None:
                 x, y = t.person.getPosition(pid)
                 if min(math.hypot(x - a, y - b) for a, b in crosswalk_ends) <= radius_m:
                     self.near_crossing.append(pid)

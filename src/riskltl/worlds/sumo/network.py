@@ -47,7 +47,12 @@ EGO_EDGES = ("WC", "CE")
 JUNCTION = "C"
 #: The flows' routes by direction of travel, per layout.
 CROSSING_ROUTES = {"east": ("WC", "CE"), "west": ("EC", "CW")}
-INTERSECTION_ROUTES = {"south": ("NC", "CS"), "north": ("SC", "CN"), "east": ("WC", "CE"), "west": ("EC", "CW")}
+#: intersection: ``<direction>`` goes straight, ``<direction>_left`` / ``_right`` turns (the
+#: direction is the one of travel on the approach: ``south`` comes from the north arm).
+INTERSECTION_ROUTES = {"south": ("NC", "CS"), "north": ("SC", "CN"), "east": ("WC", "CE"), "west": ("EC", "CW"),
+                       "south_left": ("NC", "CE"), "south_right": ("NC", "CW"),
+                       "east_left": ("WC", "CN"), "east_right": ("WC", "CS"),
+                       "west_left": ("EC", "CS"), "west_right": ("EC", "CN")}
 #: intersection: the approaches that get the complementary phase (the crossing road).
 CROSS_EDGES = ("EC", "WC")
 
@@ -137,7 +142,9 @@ def _intersection_xml(s: SumoSettings, signalised: bool) -> dict[str, str]:
     for n in ends:
         for eid, a, b in ((f"{n}{JUNCTION}", n, JUNCTION), (f"{JUNCTION}{n}", JUNCTION, n)):
             edg += (f'  <edge id="{eid}" from="{a}" to="{b}" numLanes="1" speed="{s.speed_limit_mps:g}" '
-                    f'width="{s.lane_width_m:g}" disallow="pedestrian"/>\n')
+                    f'width="{s.lane_width_m:g}" disallow="pedestrian"')
+            off = float(s.cross_stop_offset_m) if eid in CROSS_EDGES else 0.0
+            edg += f'>\n    <stopOffset value="{off:g}" vClasses="all"/>\n  </edge>\n' if off > 0 else "/>\n"
     edg += "</edges>\n"
     return {"nod": nod, "edg": edg, "con": "<connections>\n</connections>\n"}
 

@@ -18,13 +18,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from riskltl.errors import ScenarioError
-from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight, rebuild_as
+from riskltl.vehicle.road_user import ChainData, OncomingVehicle, Pedestrian, TrafficLight, rebuild_as
 from riskltl.worlds.sumo.handle import SumoHandle
 from riskltl.worlds.highway.traffic import checked_zone, path_entry_m
 from riskltl.worlds.sumo.signal import sumo_colour
+from riskltl.worlds.sumo.stream import CrosswalkGeometry, stream_chain, stream_sizes, stream_state
 from riskltl.worlds.sumo.traffic import SumoTrafficMap
 
-__all__ = ["SumoPedestrian", "SumoLight", "SumoVehicle", "Proxies", "make_proxies", "sumo_heading"]
+__all__ = ["SumoPedestrian", "SumoStreamPedestrian", "SumoLight", "SumoVehicle", "Proxies", "make_proxies", "sumo_heading"]
 
 
 def sumo_heading(angle_deg: float) -> float:
@@ -77,6 +78,30 @@ class SumoPedestrian(Pedestrian):
         if pid is None:
             return super().heading()
         return sumo_heading(w.traci.person.getAngle(pid))  # type: ignore[union-attr]
+
+
+class SumoStreamPedestrian(SumoPedestrian):
+    """Our pedestrian as SUMO's stream of persons (:mod:`~riskltl.worlds.sumo.stream`): the chain
+    is ``[sumo] pedestrian_stream``'s, the state the crosswalk's timeline now; ``position`` is
+    :class:`SumoPedestrian`'s person."""
+
+    stream: dict[str, dict[str, float]] = {}
+    geometry: CrosswalkGeometry | None = None
+
+    def chain_data(self) -> ChainData:
+        return stream_chain(self.stream, self.name, self.label)
+
+    def perceive(self, sim_state: Any = None) -> int:
+        w = self.sim
+        if w is None or w.traci is None or self.geometry is None:
+            return 0
+        J, K = stream_sizes(self.stream)
+        return stream_state(w, self.geometry, J, K, self.step_s)
+
+    def state_poses(self) -> list[Any]:
+        """``off`` and ``clear`` states: nobody on the crosswalk (``None``); ``busy``: its middle."""
+        J, K = stream_sizes(self.stream)
+        return [None] * (1 + J) + [self.path.pose_at(self.path.length_m / 2)] * K
 
 
 class SumoLight(TrafficLight):
@@ -152,9 +177,12 @@ class Proxies:
 
 
 def make_proxies(built_users: Sequence[Any], sim: SumoHandle,
-                 zones: dict[str, list[list[float]]] | None = None) -> Proxies:
+                 zones: dict[str, list[list[float]]] | None = None,
+                 stream: tuple[dict[str, dict[str, float]], CrosswalkGeometry] | None = None) -> Proxies:
     """Replace the pedestrians, vehicles and the light of ``built_users`` by proxies reading ``sim``
-    (vehicles need their ``zones``, the ``[sumo] conflict_zones``)."""
+    (vehicles need their ``zones``, the ``[sumo] conflict_zones``; with ``stream`` — the
+    ``[sumo] pedestrian_stream`` table and the crosswalk — pedestrians are
+    :class:`SumoStreamPedestrian`)."""
     zones = dict(zones or {})
     for bad in sorted(set(zones) - {x.name for x in built_users}):
         raise ScenarioError(f"[sumo] conflict_zones.{bad}: no road user is named {bad!r}")
@@ -165,16 +193,20 @@ def make_proxies(built_users: Sequence[Any], sim: SumoHandle,
     peds: list[SumoPedestrian] = []
     for u in built_users:
         if isinstance(u, Pedestrian):
-            p = rebuild_as(u, SumoPedestrian)
+            p = rebuild_as(u, SumoPedestrian if stream is None else SumoStreamPedestrian)
             p.sim = sim
+            if stream is not None:
+                p.stream, p.geometry = stream  # type: ignore[attr-defined]
             peds.append(p)
             users.append(p)
         elif isinstance(u, TrafficLight):
             if light is not None:
                 raise ScenarioError("SUMO world: one traffic light per scenario")
+            switching = dict(p_green_to_next=u.p_green_to_next, p_yellow_to_red=u.p_yellow_to_red,
+                             p_red_to_green=u.p_red_to_green) if u.model == "memoryless" else {}
             light = SumoLight(u.name, green_s=u.green_s, red_s=u.red_s, yellow_s=u.yellow_s, offset_s=u.offset_s,
-                              step_s=u.step_s, p_green_to_next=u.p_green_to_next, p_yellow_to_red=u.p_yellow_to_red,
-                              p_red_to_green=u.p_red_to_green, green_label=u.green_label, position_xy=u.position_xy)
+                              step_s=u.step_s, green_label=u.green_label, position_xy=u.position_xy,
+                              model=u.model, bin_s=u.bin_s, **switching)
             light.sim = sim
             users.append(light)
         elif isinstance(u, OncomingVehicle):

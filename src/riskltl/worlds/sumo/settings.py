@@ -32,8 +32,13 @@ class SumoSettings(Protocol):
     seed_offset: int
     step_length_s: float | None
     signal_offset_s: float
+    clearance_s: float
+    cross_stop_offset_m: float
     conflict_zones: dict[str, list[list[float]]]
     waiting_radius_m: float
+    pedestrian_stream: dict[str, dict[str, float]]
+    walking_speed_mps: float | None
+    walking_area_s: float
     cache_dir: str | None
 
 

@@ -12,15 +12,21 @@ from __future__ import annotations
 
 from typing import Any
 
+from riskltl.errors import ScenarioError
 from riskltl.vehicle.road_user import TrafficLight
 
 __all__ = ["signal_phases", "apply_program", "ego_link_index", "sumo_colour"]
 
 
-def signal_phases(light: TrafficLight, kinds: list[str]) -> list[tuple[float, str, str]]:
+def signal_phases(light: TrafficLight, kinds: list[str], clearance_s: float = 0.0) -> list[tuple[float, str, str]]:
     """``(duration [s], SUMO state string, our phase)`` per phase; ``kinds[i]`` is ``"vehicle"`` (our
     light's phase) or ``"crossing"`` (the complementary phase) for SUMO's link ``i``, with the suffix
-    ``"_minor"`` for a link that yields when green (``g``)."""
+    ``"_minor"`` for a link that yields when green (``g``).
+
+    ``clearance_s`` > 0 splits our red into all red (``clearance_s``: whoever entered on our green
+    leaves the junction), the crossing links' green, their yellow (``clearance_s``) and all red
+    again (``clearance_s``), so that nobody who entered on the crossing green is in the junction
+    when ours turns green; it needs ``red_s > 3 clearance_s``."""
     def char(k: str, veh: str, ped: str) -> str:
         c = veh if k.split("_")[0] == "vehicle" else ped
         return "g" if c == "G" and k.endswith("_minor") else c
@@ -31,7 +37,15 @@ def signal_phases(light: TrafficLight, kinds: list[str]) -> list[tuple[float, st
     phases = [(light.green_s, state("G", "r"), "green")]
     if light.has_yellow:
         phases.append((light.yellow_s, state("y", "r"), "yellow"))
-    phases.append((light.red_s, state("r", "G"), "red"))
+    c = float(clearance_s)
+    if c <= 0:
+        phases.append((light.red_s, state("r", "G"), "red"))
+        return phases
+    if light.red_s <= 3 * c:
+        raise ScenarioError(f"[sumo] clearance_s = {c:g} s needs the light's red_s > {3 * c:g} s (all red, the "
+                            f"crossing green, its yellow, all red), got red_s = {light.red_s:g} s")
+    phases += [(c, state("r", "r"), "red"), (light.red_s - 3 * c, state("r", "G"), "red"),
+               (c, state("r", "y"), "red"), (c, state("r", "r"), "red")]
     return phases
 
 
@@ -58,13 +72,15 @@ def ego_link_index(traci: Any, tls: str, ego_lane: str) -> int:
 
 
 def apply_program(traci: Any, tls: str, light: TrafficLight, extra_offset_s: float = 0.0,
-                  step_s: float = 0.0, cross_edges: tuple[str, ...] = ()) -> list[tuple[float, str, str]]:
+                  step_s: float = 0.0, cross_edges: tuple[str, ...] = (),
+                  clearance_s: float = 0.0) -> list[tuple[float, str, str]]:
     """Install our light's program on ``tls`` and start it at our cycle's position at time 0.
 
     SUMO switches a phase in the step after its duration ran out (measured), so the first
     phase's remaining duration is shortened by one ``step_s``. ``cross_edges``: the approaches
-    that get the complementary phase (the intersection's crossing road)."""
-    phases = signal_phases(light, _link_kinds(traci, tls, cross_edges))
+    that get the complementary phase (the intersection's crossing road); ``clearance_s``: see
+    :func:`signal_phases` (the crossing road only)."""
+    phases = signal_phases(light, _link_kinds(traci, tls, cross_edges), clearance_s if cross_edges else 0.0)
     Logic, Phase = traci.trafficlight.Logic, traci.trafficlight.Phase
     logic = Logic("riskltl", 0, 0, [Phase(d, st) for d, st, _ in phases])
     traci.trafficlight.setProgramLogic(tls, logic)

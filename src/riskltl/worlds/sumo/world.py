@@ -26,6 +26,7 @@ from riskltl.worlds.sumo.network import (CROSS_EDGES, JUNCTION, Network, build_n
 from riskltl.worlds.sumo.proxies import make_proxies, sumo_heading
 from riskltl.worlds.sumo.settings import SumoSettings
 from riskltl.worlds.sumo.signal import apply_program, ego_link_index
+from riskltl.worlds.sumo.stream import CrosswalkGeometry, stream_sizes
 
 __all__ = ["SumoWorld"]
 
@@ -55,16 +56,28 @@ class SumoWorld:
         ``"planner"`` (our bicycle, driven by our MPC input, sets SUMO's ego) or ``"sumo"``
         (SUMO's own driver model drives the ego along its route: it obeys the signal and right
         of way; the loop only records — a baseline).
+    render, frame_every
+        Keep frames: at reset and every ``frame_every``-th step our top-down picture drawn from
+        SUMO's shapes (:func:`~riskltl.worlds.sumo.frames.sumo_frame`) goes into :attr:`frames`.
     """
 
-    def __init__(self, built: BuiltScene, ego_driver: str = "planner") -> None:
+    def __init__(self, built: BuiltScene, ego_driver: str = "planner", render: bool = False,
+                 frame_every: int = 5) -> None:
+        self.render, self.frame_every = bool(render), max(1, int(frame_every))
+        self.frames: list[np.ndarray] = []
+        self._trail: list[tuple[float, float]] = []
+        self._k = 0
         self.settings = _check(built, ego_driver)
         require_sumo()
         self.built = built
         self.ego_driver = ego_driver
         self.drives_itself = ego_driver == "sumo"
         self.sim = SumoHandle()
-        proxies = make_proxies(built.users, self.sim, self.settings.conflict_zones)
+        stream = None
+        if self.settings.pedestrian_stream:
+            stream_sizes(self.settings.pedestrian_stream)  # a bad table fails here, not mid-episode
+            stream = (dict(self.settings.pedestrian_stream), CrosswalkGeometry.of(self.settings))
+        proxies = make_proxies(built.users, self.sim, self.settings.conflict_zones, stream)
         self.users: list[Any] = proxies.users
         self.light = proxies.light
         self.vehicles = proxies.vehicles
@@ -102,7 +115,7 @@ class SumoWorld:
 
     def _place(self, x: np.ndarray) -> None:
         fx, fy, ang = self._front(x)
-        self.sim.traci.vehicle.moveToXY(EGO_ID, self._edges[0], self._lane, fx, fy, ang, keepRoute=2)
+        self.sim.traci.vehicle.moveToXY(EGO_ID, self._edges[0], self._lane, fx, fy, ang, keepRoute=1)
 
     def _depart_pos(self, x: np.ndarray) -> float:
         """The front bumper's position along the ego's first edge [m]."""
@@ -138,11 +151,24 @@ class SumoWorld:
         self.sim.step(self._ends, float(self.settings.waiting_radius_m))  # our time 0 (SUMO time one step)
         if self.light is not None:
             cross = CROSS_EDGES if self.settings.layout == "intersection" else ()
-            apply_program(t, JUNCTION, self.light, float(self.settings.signal_offset_s), self.dt_s, cross)
+            apply_program(t, JUNCTION, self.light, float(self.settings.signal_offset_s), self.dt_s, cross,
+                          float(self.settings.clearance_s))
             self.light.tls = JUNCTION
             self.light.link = ego_link_index(t, JUNCTION, f"{self._edges[0]}_{self._lane}")
         self.x = self._sumo_state() if self.drives_itself else x0
+        self.frames, self._trail, self._k = [], [], 0
+        self._capture()
         return self.x.copy()
+
+    def _capture(self) -> None:
+        """Keep a frame now (with ``render``, every ``frame_every``-th step)."""
+        if not self.render:
+            return
+        self._trail.append((float(self.x[0]), float(self.x[1])))
+        if self._k % self.frame_every == 0:
+            from riskltl.worlds.sumo.frames import sumo_frame
+
+            self.frames.append(sumo_frame(self, np.array(self._trail), self._k * self.dt_s))
 
     def step(self, u: np.ndarray) -> np.ndarray:
         """Our bicycle moves the ego by ``u`` (ignored when SUMO drives), SUMO steps once; our ego state."""
@@ -152,10 +178,12 @@ class SumoWorld:
         t0 = time.perf_counter()
         self.sim.step(self._ends, float(self.settings.waiting_radius_m))
         self._step_ms.append((time.perf_counter() - t0) * 1e3)
+        self._k += 1
         if self.drives_itself:
             if EGO_ID not in self.sim.traci.vehicle.getIDList():  # arrived at the route's end
                 return self.x.copy()
             self.x = self._sumo_state()
+        self._capture()
         return self.x.copy()
 
     def row(self) -> dict[str, Any]:
