@@ -27,19 +27,17 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Iterable
 
 import numpy as np
 
-from riskltl.errors import FragmentError, SpecError
-from riskltl.logic.formula import And, Atom, FalseF, Formula, Next, Not, Or, TrueF, Until, fold
+from riskltl.errors import SpecError
+from riskltl.logic.formula import Formula, Not
+from riskltl.logic.progression import FALSE_RES, TRUE_RES, Residuals
 
 __all__ = ["Limits", "Progression", "residual_graph", "valid_states", "minimise"]
 
 # A residual is a frozenset of cubes (int bit masks of atom ids): a positive Boolean function
 # in minimal DNF.
-TRUE_RES: frozenset = frozenset([0])
-FALSE_RES: frozenset = frozenset()
 
 _SPLIT = "split the rule into several smaller rules (each translated on its own)"
 _ATOM_STEP = 5  # steps charged for progressing one atom (a subset test of cubes is one step)
@@ -64,105 +62,21 @@ class Limits:
     max_work: int
 
 
-class Progression:
-    """Residuals of a co-safe NNF formula under formula progression.
+class Progression(Residuals):
+    """Residuals of a co-safe NNF formula under explicit-letter progression.
 
-    Atoms are literals, ``X g`` and ``g U h`` sub-formulas, numbered: the literals of
-    proposition ``aps[b]`` are atoms ``2b`` (positive) and ``2b + 1`` (negative), the others
-    follow. A cube is an ``int`` bit mask of atom ids (their conjunction); a residual is an
-    antichain of cubes (a frozenset of ints) read as their disjunction.
+    The atoms and the Boolean algebra on antichains are those of
+    :class:`riskltl.logic.progression.Residuals` (shared with the symbolic construction; the
+    oracle checks the letters, not the algebra, which the lasso-semantics tests check); this
+    class adds each atom's support and progression letter by letter.
     """
 
     def __init__(self, formula: Formula, aps: tuple[str, ...], max_work: int):
-        n = len(aps)
-        self.aps = aps
-        self.bit = {p: i for i, p in enumerate(aps)}
-        self.atom_id: dict[Formula, int] = {}
-        # ("lit", bit, positive) | ("X", residual) | ("U", residual_l, residual_r)
-        self.kind: list[tuple] = [("lit", i // 2, i % 2 == 0) for i in range(2 * n)]
-        self.supp: list[int] = [1 << (i // 2) for i in range(2 * n)]  # propositions read
-        self.positive_lits = sum(1 << (2 * b) for b in range(n))
+        super().__init__(aps, max_work)
+        self.supp: list[int] = [1 << (i // 2) for i in range(2 * len(aps))]  # propositions read
         self.prog_cache: dict[tuple[int, int], frozenset] = {}
         self.supp_cache: dict[int, int] = {}
-        self.until_kids: dict[int, list[int]] = {}  # the U atoms in the operands of a U atom
-        self.ids_cache: dict[int, list[int]] = {}
-        self.work = 0
-        self.max_work = max_work
         self.initial = self._build(formula)
-
-    def charge(self, steps: int) -> None:
-        """Count ``steps`` of work; refuse the formula past ``max_work``.
-
-        A step on a cube costs more when there are many atoms (a cube is an int of as many
-        bits), so steps weigh ``1 + atoms / 256`` each.
-        """
-        self.work += steps * (1 + (len(self.kind) >> 8))
-        if self.work > self.max_work:
-            raise SpecError(
-                f"formula too complex to translate: formula progression took more than "
-                f"{self.max_work:,} steps (its residual Boolean functions grow too large); "
-                f"{_SPLIT}, or use fewer nested X / U / F operators"
-            )
-
-    # -- Boolean algebra on antichains --------------------------------------------------
-
-    def minimise(self, cubes: Iterable[int]) -> frozenset:
-        """The antichain of the minimal non-contradictory cubes among ``cubes``."""
-        pos = self.positive_lits
-        ordered = sorted(set(cubes), key=int.bit_count)
-        kept: list[int] = []
-        steps = len(ordered)
-        for c in ordered:
-            if (c & pos) << 1 & c:  # a literal and its negation
-                continue
-            steps += len(kept)
-            if steps > 50_000:
-                self.charge(steps)
-                steps = 0
-            for k in kept:
-                if k & c == k:
-                    break
-            else:
-                kept.append(c)
-        self.charge(steps)
-        return frozenset(kept)
-
-    def conj(self, x: frozenset, y: frozenset) -> frozenset:
-        if not x or not y:
-            return FALSE_RES
-        if x == TRUE_RES:
-            return y
-        if y == TRUE_RES:
-            return x
-        if len(x) == 1 and len(y) == 1:  # one cube each: their union, unless contradictory
-            (a,), (b,) = x, y
-            c = a | b
-            if c == b:
-                return y
-            if c == a:
-                return x
-            self.work += 1
-            return FALSE_RES if (c & self.positive_lits) << 1 & c else frozenset((c,))
-        self.charge(len(x) * len(y))
-        return self.minimise([a | b for a in x for b in y])
-
-    def disj(self, x: frozenset, y: frozenset) -> frozenset:
-        if x == TRUE_RES or y == TRUE_RES:
-            return TRUE_RES
-        if not x or x == y:
-            return y
-        if not y:
-            return x
-        return self.minimise(x | y)
-
-    def cube_ids(self, cube: int) -> list[int]:
-        """The atom ids in ``cube`` (cached for the first 200 000 cubes)."""
-        ids = self.ids_cache.get(cube)
-        if ids is None:
-            ids = _ids(cube)
-            if len(self.ids_cache) < 200_000:
-                self.ids_cache[cube] = ids
-        return ids
 
     def cube_support(self, cube: int) -> int:
         """Bit mask of the propositions the progression of ``cube`` reads."""
@@ -182,52 +96,12 @@ class Progression:
             mask |= self.cube_support(cube)
         return mask
 
-    # -- atoms ------------------------------------------------------------------------
-
-    def _build(self, formula: Formula) -> frozenset:
-        """The residual of ``formula``, its atoms registered (an iterative walk)."""
-
-        def kids(g: Formula) -> tuple[Formula, ...]:
-            if isinstance(g, (And, Or)):
-                return g.children
-            if isinstance(g, (Next, Until)) and g not in self.atom_id:
-                return g.children
-            return ()
-
-        def build(g: Formula, vals: list[frozenset]) -> frozenset:
-            if isinstance(g, TrueF):
-                return TRUE_RES
-            if isinstance(g, FalseF):
-                return FALSE_RES
-            if isinstance(g, And):
-                return self.conj(vals[0], vals[1])
-            if isinstance(g, Or):
-                return self.disj(vals[0], vals[1])
-            return frozenset((1 << self._atom(g, vals),))
-
-        return fold(formula, kids, build)
-
     def _atom(self, g: Formula, vals: list[frozenset]) -> int:
-        if isinstance(g, Atom):
-            return 2 * self.bit[g.name]
-        if isinstance(g, Not) and isinstance(g.arg, Atom):
-            return 2 * self.bit[g.arg.name] + 1
-        hit = self.atom_id.get(g)
-        if hit is not None:
-            return hit
-        if isinstance(g, Next):
-            entry, supp = ("X", vals[0]), 0
-        elif isinstance(g, Until):
-            entry = ("U", vals[0], vals[1])
-            supp = self.support(vals[0]) | self.support(vals[1])
-            kids = {b for res in vals for cube in res for b in _ids(cube) if self.kind[b][0] == "U"}
-            self.until_kids[len(self.kind)] = sorted(kids)
-        else:  # pragma: no cover - guarded by the fragment check
-            raise FragmentError(f"`{g}` is not a co-safe NNF atom")
-        i = len(self.kind)
-        self.atom_id[g] = i
-        self.kind.append(entry)
-        self.supp.append(supp)
+        n_before = len(self.kind)
+        i = super()._atom(g, vals)
+        if len(self.kind) > n_before:  # a new X or U atom: record what its progression reads
+            entry = self.kind[i]
+            self.supp.append(0 if entry[0] == "X" else self.support(entry[1]) | self.support(entry[2]))
         return i
 
     # -- progression --------------------------------------------------------------------
@@ -343,16 +217,6 @@ class Progression:
                         break
                 local[key] = g
             vec[j] = self.conj(r, g)
-
-
-def _ids(cube: int) -> list[int]:
-    """The atom ids in ``cube``, in increasing order."""
-    out = []
-    while cube:
-        low = cube & -cube
-        out.append(low.bit_length() - 1)
-        cube ^= low
-    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -109,3 +109,21 @@ def test_bad_sequences():
         estimate_chain([[0, 1, 2]], 3, regions=[[0]])
     with pytest.raises(ModelError, match="integers"):
         estimate_chain([[0.5, 1]], 3)
+
+
+@pytest.mark.parametrize("content, needle", [
+    (b"\xff\xfe not text", "not UTF-8 text (byte 0): a calibration file must be UTF-8"),
+    (b'{"format": ', "not valid JSON"),
+    (b"[" * 100_000, "not a calibration file: JSON nested too deeply"),
+])
+def test_a_damaged_calibration_file_is_one_error_naming_it(tmp_path, content, needle):
+    from riskltl.errors import ModelError
+    from riskltl.vehicle.estimation import load_chains
+
+    path = tmp_path / "cal.json"
+    path.write_bytes(content)
+    with pytest.raises(ModelError, match="cal.json") as err:
+        load_chains(path)
+    assert needle in str(err.value)
+    with pytest.raises(ModelError, match="cannot read the calibration file"):
+        load_chains(tmp_path / "missing.json")

@@ -69,19 +69,17 @@ class Limits:
     max_work: int
 
 
-class Progression:
-    """Residuals of a co-safe NNF formula under formula progression.
+class Residuals:
+    """Residuals of a co-safe NNF formula: the atoms and the Boolean algebra on antichains.
 
     Atoms are literals, ``X g`` and ``g U h`` sub-formulas, numbered: the literals of
     proposition ``aps[b]`` are atoms ``2b`` (positive) and ``2b + 1`` (negative), the others
     follow. A cube is an ``int`` bit mask of atom ids (their conjunction); a residual is an
-    antichain of cubes (a frozenset of ints) read as their disjunction. Residuals met as leaves
-    are interned (:meth:`intern`): ``self.res[i]`` is residual ``i``, ``0`` is false, ``1`` true.
-    The diagrams live in ``self.dd`` (:class:`~riskltl.logic.bdd.Diagrams`).
+    antichain of cubes (a frozenset of ints) read as their disjunction. :class:`Progression`
+    adds symbolic progression; the tests' explicit-letter oracle shares this part.
     """
 
-    def __init__(self, formula: Formula, aps: tuple[str, ...], max_work: int,
-                 max_nodes: int | None = None, max_leaves: int | None = None):
+    def __init__(self, aps: tuple[str, ...], max_work: int):
         n = len(aps)
         self.aps = aps
         self.bit = {p: i for i, p in enumerate(aps)}
@@ -93,18 +91,6 @@ class Progression:
         self.ids_cache: dict[int, list[int]] = {}
         self.work = 0
         self.max_work = max_work
-        self.dd = Diagrams(n, max_nodes)
-        self.res: list[frozenset] = [FALSE_RES, TRUE_RES]  # interned residuals: leaf values
-        self.res_id: dict[frozenset, int] = {FALSE_RES: FALSE_ID, TRUE_RES: TRUE_ID}
-        self.atom_fn: dict[int, int] = {}
-        self.cube_fn: dict[int, int] = {0: ~TRUE_ID}
-        self.leaf_and: dict[tuple[int, int], int] = {}
-        self.leaf_or: dict[tuple[int, int], int] = {}
-        self.memo_and: dict = {}
-        self.memo_or: dict = {}
-        self._charged_steps = 0
-        self.max_leaves = max_leaves
-        self.initial = self._build(formula)
 
     def charge(self, steps: int) -> None:
         """Count ``steps`` of work; refuse the formula past ``max_work``.
@@ -225,6 +211,31 @@ class Progression:
         self.atom_id[g] = i
         self.kind.append(entry)
         return i
+
+
+class Progression(Residuals):
+    """:class:`Residuals` under symbolic formula progression.
+
+    Residuals met as leaves are interned (:meth:`intern`): ``self.res[i]`` is residual ``i``,
+    ``0`` is false, ``1`` true. The diagrams live in ``self.dd``
+    (:class:`~riskltl.logic.bdd.Diagrams`).
+    """
+
+    def __init__(self, formula: Formula, aps: tuple[str, ...], max_work: int,
+                 max_nodes: int | None = None, max_leaves: int | None = None):
+        super().__init__(aps, max_work)
+        self.dd = Diagrams(len(aps), max_nodes)
+        self.res: list[frozenset] = [FALSE_RES, TRUE_RES]  # interned residuals: leaf values
+        self.res_id: dict[frozenset, int] = {FALSE_RES: FALSE_ID, TRUE_RES: TRUE_ID}
+        self.atom_fn: dict[int, int] = {}
+        self.cube_fn: dict[int, int] = {0: ~TRUE_ID}
+        self.leaf_and: dict[tuple[int, int], int] = {}
+        self.leaf_or: dict[tuple[int, int], int] = {}
+        self.memo_and: dict = {}
+        self.memo_or: dict = {}
+        self._charged_steps = 0
+        self.max_leaves = max_leaves
+        self.initial = self._build(formula)
 
     # -- symbolic progression ------------------------------------------------------------
 

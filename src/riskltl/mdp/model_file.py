@@ -187,22 +187,34 @@ def _check_dense_size(path: str, n: int, m: int, max_bytes: int) -> None:
         )
 
 
+def read_json_file(path: str | os.PathLike[str], what: str) -> Any:
+    """The JSON document in ``path``; a :class:`~riskltl.errors.ModelError` naming the file otherwise.
+
+    ``what`` names the kind of file in the messages (e.g. ``"JSON model file"``): unreadable,
+    not UTF-8 (with the byte), not valid JSON (with line and column), nested too deeply.
+    """
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read the {what}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"{path}: not UTF-8 text (byte {exc.start}): a {what} must be UTF-8") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except RecursionError:
+        raise ModelError(f"{path}: not a {what}: JSON nested too deeply") from None
+
+
 def _read_json(path: str, max_bytes: int) -> tuple[int, int, int, tuple[np.ndarray, ...], Any, Any]:
     size = os.path.getsize(path)
     if 16 * size > max_bytes:  # decoded JSON takes about ten times its text
         raise ModelError(f"{path}: {size / 2**20:.1f} MiB of JSON is too large to read within the memory limit: use .npz")
-    try:
-        with open(path, "rb") as f:
-            raw = f.read()
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ModelError(f"{path}: not UTF-8 text (byte {exc.start}): a JSON model file must be UTF-8") from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ModelError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    except RecursionError:
-        raise ModelError(f"{path}: not a model file: JSON nested too deeply") from None
+    d = read_json_file(path, "JSON model file")
     if not isinstance(d, dict):
         raise ModelError(f"{path}: expected a JSON object at the top level, got {type(d).__name__}")
     unknown = sorted(set(d) - set(_KEYS))

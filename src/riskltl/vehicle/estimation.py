@@ -244,14 +244,9 @@ def load_chains(path: str | Path) -> dict[str, EstimatedChain]:
 
     Errors (:class:`~riskltl.errors.ModelError`) name the file and the key.
     """
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read the calibration file: {exc.strerror}") from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ModelError(f"{path}: not JSON: {exc}") from None
+    from riskltl.mdp.model_file import read_json_file
+
+    d = read_json_file(path, "calibration file")
     if isinstance(d, dict) and d.get("format") == CHAIN_FORMAT:
         c = EstimatedChain.from_json(d, source=str(path))
         return {c.name: c}
