@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from riskltl.errors import ModelError
-from riskltl.vehicle.road_user import TrafficLight
+from riskltl.vehicle.traffic_light import TrafficLight
 
 
 def _bins(**kw):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from riskltl.errors import ModelError
-from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, Polyline, TrafficLight
+from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, Polyline
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.vehicle.semantic_map import Region
 
 

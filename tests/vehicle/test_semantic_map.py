@@ -153,7 +153,8 @@ def test_top_down_frame_with_users_ego_and_move(tmp_path):
     from matplotlib.patches import FancyArrowPatch, Polygon
 
     from riskltl.vehicle.drawing import draw_cells, draw_vehicle, figure_to_rgb, plot_frame, save_gif
-    from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight
+    from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian
+    from riskltl.vehicle.traffic_light import TrafficLight
 
     m = crossing_map()
     g = GridAbstraction(0, 40, 0, 12, 2.0)

@@ -140,7 +140,8 @@ def test_truth_outside_the_model_rebuilds_the_product():
 
 
 def test_waits_at_red_goes_on_green_and_rebuilds_when_the_oncoming_car_is_slower_than_its_chain():
-    from riskltl.vehicle.road_user import OncomingVehicle, TrafficLight
+    from riskltl.vehicle.road_user import OncomingVehicle
+    from riskltl.vehicle.traffic_light import TrafficLight
 
     m = SemanticMap(0, 30, 0, 5, [Region.rect("junction", "i", 15, 20, 0, 5), Region.rect("target", "t", 25, 30, 0, 2.5)])
     g = GridAbstraction(0, 30, 0, 5, 2.5, moves={"stay": (0, 0), "e": (1, 0)})

@@ -213,7 +213,8 @@ def _construction(out: str, quick: bool) -> list[str]:
 
 def _turn_snapshots(res: Any) -> list[tuple[int, str]]:
     """Rows worth showing: start, waiting at red, waiting for the car, entering, turning, goal."""
-    from riskltl.vehicle.road_user import OncomingVehicle, TrafficLight
+    from riskltl.vehicle.road_user import OncomingVehicle
+    from riskltl.vehicle.traffic_light import TrafficLight
 
     _, lcol = _user_column(res, TrafficLight)
     light = res.column(f"{lcol}_state")
@@ -247,7 +248,8 @@ def _draw_turn_frame(ax: Any, res: Any, k: int, title: str) -> None:
     from matplotlib.patches import Circle
 
     from riskltl.vehicle.drawing import draw_vehicle
-    from riskltl.vehicle.road_user import OncomingVehicle, TrafficLight
+    from riskltl.vehicle.road_user import OncomingVehicle
+    from riskltl.vehicle.traffic_light import TrafficLight
 
     res.semantic_map.plot(ax, show_names=False)
     legend = ax.get_legend()

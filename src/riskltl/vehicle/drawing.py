@@ -129,7 +129,8 @@ def draw_road_user(ax: Any, user: Any, colour: Any = None) -> list[Any]:
     """
     from matplotlib.patches import Circle
 
-    from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight
+    from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian
+    from riskltl.vehicle.traffic_light import TrafficLight
 
     pos = user.position()
     if pos is None:

@@ -15,7 +15,8 @@ import numpy as np
 from riskltl.errors import ScenarioError
 from riskltl.mdp.product import Rule
 from riskltl.vehicle.abstraction import GridAbstraction
-from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, RoadUser, TrafficLight
+from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, RoadUser
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.config import Footprint
 from riskltl.worlds.geometry import rectangle
 

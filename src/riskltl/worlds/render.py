@@ -17,7 +17,8 @@ import numpy as np
 
 from riskltl.errors import ScenarioError
 from riskltl.vehicle.abstraction import GridAbstraction
-from riskltl.vehicle.road_user import Pedestrian, RoadUser, TrafficLight
+from riskltl.vehicle.road_user import Pedestrian, RoadUser
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.vehicle.semantic_map import SemanticMap
 from riskltl.worlds.config import Footprint
 from riskltl.worlds.events import log

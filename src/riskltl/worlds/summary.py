@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from riskltl.vehicle.road_user import TrafficLight
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.events import Event
 from riskltl.worlds.scene import LoopScene
 

@@ -211,7 +211,8 @@ def _ego_mdp(ctx: _Ctx, spec: ScenarioSpec, grid: Any, smap: Any,
 
 def _road_users(ctx: _Ctx, spec: ScenarioSpec, grid: Any = None, smap: Any = None) -> list[Any]:
     """The road users in file order (their chains step with the planning step)."""
-    from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight
+    from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian
+    from riskltl.vehicle.traffic_light import TrafficLight
 
     a = spec.abstraction
     users: list[Any] = []
@@ -228,7 +229,7 @@ def _road_users(ctx: _Ctx, spec: ScenarioSpec, grid: Any = None, smap: Any = Non
                         offset_s=u.offset_s, step_s=a.step_s, p_green_to_next=u.p_green_to_next,
                         p_yellow_to_red=u.p_yellow_to_red, p_red_to_green=u.p_red_to_green,
                         green_label=u.green_label, position_xy=None if u.position is None else tuple(u.position),
-                        model=u.model, bin_s=u.bin_s)
+                        model=u.model, bin_s=u.bin_s, green_margin_s=u.green_margin_s)
         else:
             kw = dict(speed_mps=u.speed_mps, speed_std_mps=u.speed_std_mps, step_s=a.step_s, n_positions=u.n_positions,
                       p_forward=u.p_forward, label=u.label, speed_run_mps=u.speed_run_mps, p_arrive=u.p_arrive)

@@ -176,6 +176,12 @@ class TrafficLightSpec:
         "with probability step / bin length: how far the phase has run, to a bin).")
     bin_s: float | None = _opt(None, "Bin length of `model = \"phase-bins\"` (required there, refused otherwise).",
                                "s", gt=0)
+    green_margin_s: float = _opt(0.0, "`model = \"phase-clock\"` only: the planner's chain reads the first and "
+                                 "last `green_margin_s` of green as not green (a whole number of planning steps; "
+                                 "the simulated light is unchanged): a car crosses a cell border during a step, so "
+                                 "a plan then enters the junction after the green began and leaves it before it ends.", "s", ge=0)
+    countdown_s: float | None = _opt(None, "The clocked end of green of `model = \"green-countdown\"` (required "
+                                     "there, refused otherwise; a whole number of planning steps).", "s", gt=0)
 
 
 @dataclass(kw_only=True)

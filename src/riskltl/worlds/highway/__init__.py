@@ -34,7 +34,7 @@ Worlds (``[highway] env``):
     ``spawn_per_s / 10`` per step. The ego is placed at the scenario's start; vehicles within
     20 m of it (as the stock env does) and in its own approach lane are removed at the start.
     Our traffic light is a non-collidable stop-line object switched by the scenario's light
-    timer (the same :class:`riskltl.vehicle.road_user.TrafficLight` the planner models), drawn red or
+    timer (the same :class:`riskltl.vehicle.traffic_light.TrafficLight` the planner models), drawn red or
     green; the stock traffic does not see it.
 ``crossing``
     A straight two-lane road; a pedestrian (a small collidable road user, ``route=[]``) walks

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from riskltl.vehicle.road_user import TrafficLight
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.highway.env import GREEN, RED, WALKER, WHITE
 from riskltl.worlds.highway.frame import FREQ_HZ, HW_LENGTH_M, mirror
 from riskltl.worlds.highway.handle import SimHandle

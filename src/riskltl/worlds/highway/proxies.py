@@ -19,7 +19,8 @@ import numpy as np
 
 from riskltl.errors import ScenarioError
 from riskltl.vehicle.conflict_zone import ConflictZone
-from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, TrafficLight, rebuild_as
+from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian, rebuild_as
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.highway.frame import mirror
 from riskltl.worlds.highway.handle import SimHandle
 from riskltl.worlds.highway.settings import HighwaySettings

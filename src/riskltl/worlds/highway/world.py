@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from riskltl.errors import ScenarioError
-from riskltl.vehicle.road_user import TrafficLight
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.highway.collisions import CollisionJudge
 from riskltl.worlds.highway.ego import EgoAdapter
 from riskltl.worlds.highway.env import env_config, make_env, patch_object_colours, require_highway

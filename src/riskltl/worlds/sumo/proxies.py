@@ -18,7 +18,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from riskltl.errors import ScenarioError
-from riskltl.vehicle.road_user import ChainData, OncomingVehicle, Pedestrian, TrafficLight, rebuild_as
+from riskltl.vehicle.road_user import ChainData, OncomingVehicle, Pedestrian, rebuild_as
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.sumo.handle import SumoHandle
 from riskltl.worlds.highway.traffic import checked_zone, path_entry_m
 from riskltl.worlds.sumo.signal import sumo_colour
@@ -206,7 +207,7 @@ def make_proxies(built_users: Sequence[Any], sim: SumoHandle,
                              p_red_to_green=u.p_red_to_green) if u.model == "memoryless" else {}
             light = SumoLight(u.name, green_s=u.green_s, red_s=u.red_s, yellow_s=u.yellow_s, offset_s=u.offset_s,
                               step_s=u.step_s, green_label=u.green_label, position_xy=u.position_xy,
-                              model=u.model, bin_s=u.bin_s, **switching)
+                              model=u.model, bin_s=u.bin_s, green_margin_s=u.green_margin_s, **switching)
             light.sim = sim
             users.append(light)
         elif isinstance(u, OncomingVehicle):

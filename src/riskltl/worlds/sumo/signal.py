@@ -1,6 +1,6 @@
 """The junction's signal program from the scenario's light, so that planner and world agree.
 
-This module owns :func:`signal_phases` (our :class:`~riskltl.vehicle.road_user.TrafficLight`'s
+This module owns :func:`signal_phases` (our :class:`~riskltl.vehicle.traffic_light.TrafficLight`'s
 cycle as SUMO phases: the ego's approach — and at the intersection the opposing one — green /
 yellow / red; the crosswalk, and at the intersection the crossing road's approaches, green while
 those see red; a left turn's green is SUMO's minor ``g``, so that SUMO's left-turners yield to
@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from riskltl.errors import ScenarioError
-from riskltl.vehicle.road_user import TrafficLight
+from riskltl.vehicle.traffic_light import TrafficLight
 
 __all__ = ["signal_phases", "apply_program", "ego_link_index", "sumo_colour"]
 
