@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from riskltl.experiments.scenario import load_scenario
+from riskltl.vehicle.traffic_light import TrafficLight
 from riskltl.worlds.closed_loop import ClosedLoop
 from riskltl.worlds.run import Episode
 
@@ -47,6 +48,29 @@ def test_observed_label_is_the_composed_states_label(monkeypatch):
         got_cell, got_states, label, _ = ep.perception.perceive()
         assert got_cell == cell and got_states == states
         expected = built.world.state_label(built.world.index(cell, *states))
+        for u, cd, s in zip(cl.users, cl.chain_data, states):  # a light shows its true phase (below)
+            if isinstance(u, TrafficLight):
+                expected = (expected - cd.labels[s]) | u.observed_labels(s, cd)
         assert label == expected, (cell, states)
         seen_v += "v" in label
     assert seen_v >= 10
+
+
+def test_monitors_read_the_true_light_where_the_chain_keeps_a_margin():
+    # With green_margin_s the planner's clock reads the first and last second of green as not
+    # green; the observed label (what the rule monitors read) must still be the light itself.
+    built = load_scenario("unprotected_turn_coarse", overrides=(
+        'road_users.light.model="phase-clock"', "road_users.light.green_margin_s=1.0")).build()
+    cl = _loop(built)
+    ep = Episode(cl)
+    j, light = next((i, u) for i, u in enumerate(cl.users) if isinstance(u, TrafficLight))
+    data = cl.chain_data[j]
+    assert light.green_margin_s == 1.0
+    margin_rows = 0
+    for k in range(int(round(light.cycle_s / 0.1)) + 1):
+        light.time_s = 0.1 * k
+        _, states, label, _ = ep.perception.perceive()
+        green = light.phase() == "green"
+        assert ("g" in label) == green, light.time_s
+        margin_rows += green and "g" not in data.labels[states[j]]
+    assert margin_rows == 20  # two seconds of green (its first and last) that the chain reads as red

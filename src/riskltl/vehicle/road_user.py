@@ -244,6 +244,12 @@ class RoadUser(ABC):
         """Pose per chain state for collision weights; ``None`` = cannot be hit there."""
         return [None] * self.chain_data().num_states
 
+    def observed_labels(self, state: int, data: ChainData) -> frozenset[str]:
+        """The atoms the world shows while the user is in chain state ``state`` of ``data``: what
+        the closed loop's monitors read. By default the chain's labels; a user whose chain is
+        deliberately more cautious than the truth (a light's margin) reports the truth."""
+        return data.labels[state]
+
 
 # ------------------------------------------------------------- pedestrian
 class _PathUser(RoadUser):

@@ -286,5 +286,10 @@ class TrafficLight(RoadUser):
             return self._bin_state(self.time_s)
         return self._names().index(self.phase())
 
+    def observed_labels(self, state: int, data: ChainData) -> frozenset[str]:
+        """The true light: ``green_label`` while the light is green (its chain may read a margin
+        of the green as not green, ``green_margin_s``; the rules are judged on the light itself)."""
+        return frozenset({self.green_label}) if self.phase() == "green" else frozenset()
+
     def position(self) -> tuple[float, float] | None:
         return self.position_xy

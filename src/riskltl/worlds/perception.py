@@ -45,8 +45,8 @@ class Perception:
             if not 0 <= s < cd.num_states:
                 raise ScenarioError(f"road user {u.name!r} perceived state {s}, outside its {cd.num_states} chain states")
         labels: set[str] = set(cl.map_labels[cell]) if cell >= 0 else set()
-        for cd, s in zip(cl.chain_data, ustates):
-            labels |= cd.labels[s]
+        for u, cd, s in zip(cl.users, cl.chain_data, ustates):
+            labels |= u.observed_labels(s, cd)
             if cell >= 0:  # labels of the composed state (e.g. a collision atom: ego cell meets the user's body)
                 tables: dict[str, np.ndarray] = getattr(cd, "ego_label_tables", None) or {}
                 labels |= {a for a, t in tables.items() if t[cell, s]}
