@@ -380,14 +380,20 @@ def reproduce(out: str, quick: bool, only: tuple[str, ...], no_progress: bool, s
 @click.option("--repeat", type=int, default=3, show_default=True, help="Cold solves per instance (median).")
 @click.option("--replans", type=int, default=100, show_default=True,
               help="Replans along the closed loop per instance (3 above 2*10^5 states).")
+@click.option("--memory-limit", type=click.FloatRange(min=0, min_open=True), default=None, metavar="GIB",
+              help="Refuse, before building it, an instance whose estimated peak memory exceeds GIB GiB "
+                   "(default: the memory available when it is reached).")
 def bench(as_json: bool, max_states: int | None, out: str | None, only: tuple[str, ...], highs_budget: float,
-          storm_budget: float, instance_budget: float, no_baselines: bool, repeat: int, replans: int) -> None:
+          storm_budget: float, instance_budget: float, no_baselines: bool, repeat: int, replans: int,
+          memory_limit: float | None) -> None:
     """Time the exact fast path (method="fast") against the textbook LP and Storm.
 
     Instances: the paper's sizes (grid x traffic light x automata, about 720 / 1440 / 2880
-    product states), a scaling family with an oncoming vehicle (10^3 to 10^6 states) and a
+    product states), a scaling family with an oncoming vehicle (10^3 to 10^7 states) and a
     long-horizon strip (40 x H grid x light, gamma 0.99, 10^4 to 10^6 states). Each instance
-    runs in its own process (peak RSS per instance); see docs/performance.md.
+    runs in its own process (peak RSS per instance); see docs/performance.md. An instance whose
+    estimated memory exceeds --memory-limit (scale-10M needs about 42 GiB) is refused up front,
+    with its estimate; if every selected instance is refused, the command fails.
 
     \b
     Example:
@@ -400,7 +406,11 @@ def bench(as_json: bool, max_states: int | None, out: str | None, only: tuple[st
     res = run_suite(max_states=max_states, highs_budget_s=highs_budget, storm_budget_s=storm_budget,
                     instance_budget_s=instance_budget, storm=not no_baselines,
                     highs=not no_baselines, repeat=repeat, replans=replans, names=only,
-                    progress=None if as_json else (lambda line: click.echo(line, err=True)))
+                    progress=None if as_json else (lambda line: click.echo(line, err=True)),
+                    memory_limit=None if memory_limit is None else memory_limit * 2**30)
+    refused = [r["refused"] for r in res["results"] if "refused" in r]
+    if refused and len(refused) == len(res["results"]):
+        raise click.ClickException("; ".join(refused))
     if out:
         with open(out, "w", encoding="utf-8") as f:
             json.dump(res, f, indent=1)

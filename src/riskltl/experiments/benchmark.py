@@ -11,7 +11,8 @@ Instances
 ``scale-N``
     The same plus an oncoming vehicle driving along the middle row (a forward-only chain of
     ``nv`` lane cells and ``gone``) and a collision rule graded by a field (severity 5 on the
-    vehicle's cell, 1.5 next to it): ``N`` from 10³ to 10⁶ product states.
+    vehicle's cell, 1.5 next to it): ``N`` from 10³ to 10⁷ product states (``scale-10M`` is refused up
+    front on a machine without the memory: see :func:`check_instance_memory`).
 ``strip-N``
     A long corridor: the paper family's model on a grid ``H`` cells long and 40 wide (goal at
     the far end, ``H`` steps from the start, the light's column half-way, the obstacle a quarter
@@ -49,7 +50,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["Instance", "instances", "run_instance", "run_suite", "format_table", "machine", "write_drn_fast",
-           "storm_from_drn"]
+           "storm_from_drn", "check_instance_memory"]
 
 GAMMA = 0.8
 STRIP_GAMMA = 0.99  # the strip family's discount: the goal, H steps away, stays in reach (0.99^H)
@@ -98,13 +99,49 @@ class Instance:
         rules.append(Rule("G true", 5.0, name="collision", field=collision))
         return compose(ego, light, car), "F t", rules
 
+    def sizes(self) -> tuple[int, int, int, int]:
+        """``(states, actions, transitions, key space)`` of the product, in closed form, without
+        building it (only the ego grid and the chains, a few thousand states, are made).
+
+        Every composed state is reachable; it appears in the product once per automaton code
+        it can carry: once in the goal column (``F t`` accepted), twice elsewhere (before and
+        after the goal was reached). The automaton codes follow the successor, so a product row
+        has as many entries as the composed row: the ego row's times each chain's.
+        """
+        from riskltl.mdp.product import _automata, _goal_monitor, _rule_monitor
+
+        world, goal, rules = self.model()
+        ego = world.ego
+        A = ego.num_actions
+        T = ego.transitions
+        per_cell = np.diff(T.indptr).reshape(ego.num_states, A).sum(axis=1).astype(np.int64)
+        copies = np.array([1 if "t" in lab else 2 for lab in ego.labels], dtype=np.int64)
+        env_states, env_entries = 1, 1
+        for c in world.chains:
+            env_states *= c.num_states
+            env_entries *= int(c.kernel.nnz)
+        gdfa, rdfas, _ = _automata(world, goal, tuple(rules))
+        ncode = _goal_monitor(gdfa).size
+        for d in rdfas:
+            ncode *= _rule_monitor(d, "per-step").size
+        states = int(copies.sum()) * env_states
+        return states, A, int((copies * per_cell).sum()) * env_entries, world.num_states * ncode
+
+    def memory_estimate(self) -> Any:
+        """:class:`~riskltl.mdp.solvers.fast.memory.MemoryEstimate` of building and solving this
+        instance, from :meth:`sizes`."""
+        from riskltl.mdp.solvers.fast.memory import estimate_memory
+
+        n, a, nnz, keys = self.sizes()
+        return estimate_memory(n, a, nnz, key_space=keys)
+
 
 def instances(max_states: int | None = None) -> list[Instance]:
     """The suite: the paper's sizes, then the scaling family (approximate product sizes)."""
     out = [Instance("paper-720", "paper", 15, 12), Instance("paper-1440", "paper", 20, 18),
            Instance("paper-2880", "paper", 30, 24)]
     # scale: grid nx × 3nx/4, lane of nv = nx cells; about 3 nx³ product states
-    for n in (10**3, 3 * 10**3, 10**4, 3 * 10**4, 10**5, 3 * 10**5, 10**6):
+    for n in (10**3, 3 * 10**3, 10**4, 3 * 10**4, 10**5, 3 * 10**5, 10**6, 10**7):
         nx = max(4, round((n / 2.9) ** (1 / 3)))
         out.append(Instance(f"scale-{_short(n)}", "scale", nx, max(3, (3 * nx) // 4), nx))
     # strip: a long corridor (40 cells wide, H long, the goal at the far end) × the light, the
@@ -348,14 +385,38 @@ def _have_storm() -> bool:
 
 
 # ----------------------------------------------------------------------------- one instance
+def check_instance_memory(inst: Instance, limit_bytes: float | None = None) -> Any:
+    """The instance's :class:`~riskltl.mdp.solvers.fast.memory.MemoryEstimate`, after checking it
+    against ``limit_bytes`` (default: the memory available now) before anything is built.
+
+    Raises
+    ------
+    riskltl.mdp.solvers.fast.memory.MemoryLimitError
+        (a :class:`riskltl.errors.SolverError`) when the estimated peak exceeds the limit; the
+        message names the instance, its sizes, the estimate and the limit.
+    """
+    from riskltl.mdp.solvers.fast.memory import check_memory
+
+    est = inst.memory_estimate()
+    check_memory(f"bench instance {inst.name!r}", est.peak_bytes, limit_bytes,
+                 f"{est.states:,} product states, {est.transitions:,} transition entries; "
+                 f"build peak {est.build_bytes / 2**30:.1f} GiB, product {est.product_bytes / 2**30:.1f} GiB "
+                 f"+ fast solver {est.solve_bytes / 2**30:.1f} GiB")
+    return est
+
+
 def run_instance(inst: Instance, repeat: int = 3, replans: int = 100, all_initial: bool | None = None,
-                 storm: bool = True, highs: bool = True, emit: Callable[[dict[str, Any]], None] = _emit) -> None:
-    """Measure one instance in this process; ``emit`` gets one record per phase."""
+                 storm: bool = True, highs: bool = True, emit: Callable[[dict[str, Any]], None] = _emit,
+                 memory_limit: float | None = None) -> None:
+    """Measure one instance in this process; ``emit`` gets one record per phase. The memory
+    estimate is checked first (:func:`check_instance_memory`, limit ``memory_limit`` bytes)."""
     from riskltl.mdp.solvers.fast import fast_solver, solve_all_initial
 
+    est = check_instance_memory(inst, memory_limit)
     g = inst.gamma
     rec: dict[str, Any] = {"instance": inst.name, "family": inst.family, "phase": "fast", "gamma": g,
-                           "grid": [inst.nx, inst.ny], "vehicle_cells": inst.nv}
+                           "grid": [inst.nx, inst.ny], "vehicle_cells": inst.nv,
+                           "memory_estimate_mb": est.peak_bytes / 2**20}
     (world, goal, rules), model_s = _timed(inst.model)
     rec["model_s"] = model_s
     prod, res, r_th = _cold(inst, world, goal, rules, repeat, rec)
@@ -538,9 +599,16 @@ def machine() -> dict[str, Any]:
 
 def run_suite(max_states: int | None = None, highs_budget_s: float = 60.0, storm_budget_s: float = 60.0,
               instance_budget_s: float = 600.0, storm: bool = True, highs: bool = True, repeat: int = 3,
-              replans: int = 100, names: tuple[str, ...] = (), progress: Callable[[str], None] | None = None
-              ) -> dict[str, Any]:
-    """Run the suite, one subprocess per instance; returns ``{"machine": …, "results": [...]}``."""
+              replans: int = 100, names: tuple[str, ...] = (), progress: Callable[[str], None] | None = None,
+              memory_limit: float | None = None) -> dict[str, Any]:
+    """Run the suite, one subprocess per instance; returns ``{"machine": …, "results": [...]}``.
+
+    An instance whose estimated peak memory exceeds ``memory_limit`` bytes (default: the memory
+    available when it is reached) is not started: its record carries ``"refused"`` (the
+    message), ``memory_estimate_mb`` and ``memory_limit_mb``.
+    """
+    from riskltl.mdp.solvers.fast.memory import MemoryLimitError, available_memory
+
     results = []
     skip_highs_from: dict[str, bool] = {}
     skip_storm_from: dict[str, bool] = {}
@@ -549,7 +617,17 @@ def run_suite(max_states: int | None = None, highs_budget_s: float = 60.0, storm
             continue
         do_highs = highs and not skip_highs_from.get(inst.family, False)
         do_storm = storm and not skip_storm_from.get(inst.family, False)
-        rec = _run_child(inst, do_highs, do_storm, highs_budget_s, storm_budget_s, instance_budget_s, repeat, replans)
+        limit = float(memory_limit) if memory_limit is not None else float(available_memory())
+        try:
+            check_instance_memory(inst, limit)
+        except MemoryLimitError as exc:
+            results.append({"instance": inst.name, "family": inst.family, "refused": str(exc),
+                            "memory_estimate_mb": exc.estimate_bytes / 2**20, "memory_limit_mb": limit / 2**20})
+            if progress is not None:
+                progress(format_row(results[-1]))
+            continue
+        rec = _run_child(inst, do_highs, do_storm, highs_budget_s, storm_budget_s, instance_budget_s, repeat, replans,
+                         limit)
         if rec.get("highs") == "timeout":
             skip_highs_from[inst.family] = True
         if rec.get("storm") == "timeout":
@@ -566,9 +644,9 @@ def run_suite(max_states: int | None = None, highs_budget_s: float = 60.0, storm
 
 
 def _run_child(inst: Instance, highs: bool, storm: bool, highs_budget: float, storm_budget: float,
-               budget: float, repeat: int, replans: int) -> dict[str, Any]:
+               budget: float, repeat: int, replans: int, memory_limit: float) -> dict[str, Any]:
     args = [sys.executable, "-m", "riskltl.experiments.benchmark", "--one", inst.name, "--repeat", str(repeat),
-            "--replans", str(replans)]
+            "--replans", str(replans), "--memory-limit", repr(float(memory_limit))]
     if not highs:
         args.append("--no-highs")
     if not storm:
@@ -632,6 +710,8 @@ def _ms(x: Any) -> str:
 
 
 def format_row(r: dict[str, Any]) -> str:
+    if "refused" in r:
+        return f"{r['instance']:<11} REFUSED {r['refused']}"
     if "states" not in r:
         return f"{r['instance']:<11} ERROR {r.get('error', '')[:200]}"
     hs = r.get("highs_s")
@@ -665,9 +745,11 @@ def _main(argv: list[str]) -> None:
     ap.add_argument("--replans", type=int, default=100)
     ap.add_argument("--no-highs", action="store_true")
     ap.add_argument("--no-storm", action="store_true")
+    ap.add_argument("--memory-limit", type=float, default=None, help="bytes (default: the memory available)")
     a = ap.parse_args(argv)
     inst = {i.name: i for i in instances()}[a.one]
-    run_instance(inst, repeat=a.repeat, replans=a.replans, storm=not a.no_storm, highs=not a.no_highs)
+    run_instance(inst, repeat=a.repeat, replans=a.replans, storm=not a.no_storm, highs=not a.no_highs,
+                 memory_limit=a.memory_limit)
 
 
 if __name__ == "__main__":  # pragma: no cover

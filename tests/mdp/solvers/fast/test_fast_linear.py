@@ -38,3 +38,46 @@ def test_block_triangular_evaluation_equals_one_lu(monkeypatch):
     X = again.solve(s.decomposition.sub.rhs(act))
     ref = s.decomposition.sub.evaluate(act)
     assert np.allclose(X[:, 0], ref[0], atol=1e-12) and np.allclose(X[:, 1], ref[1], atol=1e-12)
+
+
+def test_chunked_restriction_equals_scipy_indexing(monkeypatch):
+    import scipy.sparse as sp
+
+    prod = vehicle_product()
+    T, A, N = prod.transitions, prod.num_actions, prod.num_states
+    rng = np.random.default_rng(3)
+    keep = np.zeros(N, dtype=bool)
+    keep[rng.choice(N, N // 2, replace=False)] = True
+    vi, fi = np.flatnonzero(keep), np.flatnonzero(~keep)
+    posv = np.full(N, -1)
+    posv[vi] = np.arange(vi.size)
+    posf = np.full(N, -1)
+    posf[fi] = np.arange(fi.size)
+    ref_in, ref_out = linear._restrict(T, vi, A, posv, posf)  # SciPy's indexing (small matrix)
+    monkeypatch.setattr(linear, "_SCIPY_RESTRICT_NNZ", 0)  # the two-pass chunked path
+    rows = (vi[:, None] * A + np.arange(A)[None, :]).ravel()
+    dense = T[rows].toarray()
+    for got, ref, cols in ((linear._restrict(T, vi, A, posv, posf)[0], ref_in, vi),
+                           (linear._restrict(T, vi, A, posv, posf)[1], ref_out, fi)):
+        assert isinstance(got, sp.csr_array) and got.shape == (rows.size, cols.size)
+        assert np.array_equal(got.toarray(), dense[:, cols]) and abs(got - ref).max() == 0
+    assert linear._restrict(T, vi, A, posv)[1] is None
+
+
+def test_union_graph_merges_the_actions_duplicates():
+    import scipy.sparse.csgraph as csgraph
+
+    prod = vehicle_product()
+    s = FastSolver(prod, 0.8).decomposition.sub
+    U = s.union_graph()
+    T, A, n = s.T, s.A, s.n
+    # the same edges as the raw pattern of all actions' rows, each once
+    raw = set()
+    for z in range(n):
+        raw.update((z, int(c)) for c in T.indices[T.indptr[z * A]:T.indptr[z * A + A]])
+    got = {(z, int(c)) for z in range(n) for c in U.indices[U.indptr[z]:U.indptr[z + 1]]}
+    assert got == raw and U.nnz == len(raw) and U.nnz < T.nnz
+    assert U.data.dtype == np.float64
+    k1, _ = csgraph.connected_components(U, directed=True, connection="strong")
+    k2, _ = csgraph.connected_components(s.T[np.arange(n) * A], directed=True, connection="strong")
+    assert 1 <= k1 <= k2  # more edges than the first action's graph alone: coarser components

@@ -11,8 +11,9 @@ iteration. This package re-exports its public names; each module owns one step:
 :mod:`~riskltl.mdp.solvers.fast.mixture` (the returned policy),
 :mod:`~riskltl.mdp.solvers.fast.solver` (:class:`FastSolver`),
 :mod:`~riskltl.mdp.solvers.fast.all_initial` (every initial state at once),
-:mod:`~riskltl.mdp.solvers.fast.api` (the cache and the entry points) and
-:mod:`~riskltl.mdp.solvers.fast.result` (the result types).
+:mod:`~riskltl.mdp.solvers.fast.api` (the cache and the entry points),
+:mod:`~riskltl.mdp.solvers.fast.memory` (memory estimates, checked before a large model is
+built or solved) and :mod:`~riskltl.mdp.solvers.fast.result` (the result types).
 
 The LP (eq. lp) ``max V s.t. R ≤ r`` over discounted occupation measures is a
 single-constraint CMDP. Its Lagrangian dual is
@@ -90,6 +91,7 @@ Examples
 """
 
 from riskltl.mdp.solvers.fast.api import fast_solver, solve_all_initial, solve_fast
+from riskltl.mdp.solvers.fast.memory import MemoryEstimate, MemoryLimitError, estimate_memory
 from riskltl.mdp.solvers.fast.result import AllInitialResult, LagrangianResult, Vertex
 from riskltl.mdp.solvers.fast.solver import FastSolver
 
@@ -101,4 +103,7 @@ __all__ = [
     "fast_solver",
     "solve_fast",
     "solve_all_initial",
+    "MemoryEstimate",
+    "MemoryLimitError",
+    "estimate_memory",
 ]

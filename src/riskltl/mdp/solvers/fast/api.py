@@ -18,14 +18,16 @@ __all__ = ["fast_solver", "solve_fast", "solve_all_initial"]
 _CACHE: "weakref.WeakKeyDictionary[Product, dict[float, FastSolver]]" = weakref.WeakKeyDictionary()
 
 
-def fast_solver(product: Product, gamma: float = 0.8) -> FastSolver:
+def fast_solver(product: Product, gamma: float = 0.8, memory_limit: float | None = None) -> FastSolver:
     """The cached :class:`~riskltl.mdp.solvers.fast.solver.FastSolver` of ``product`` at ``gamma``
-    (rebuilt if the product changed)."""
+    (rebuilt if the product changed). A new solver checks its estimated working memory against
+    ``memory_limit`` bytes (default: the memory available now) first and refuses the product
+    (:class:`~riskltl.mdp.solvers.fast.memory.MemoryLimitError`) if it would not fit."""
     g = _check_gamma(gamma)
     per = _CACHE.setdefault(product, {})
     s = per.get(g)
     if s is None or not s.matches(product):
-        s = FastSolver(product, g)
+        s = FastSolver(product, g, memory_limit)
         per[g] = s
     return s
 

@@ -11,8 +11,11 @@ import numpy as np
 
 from riskltl.mdp.product import Product
 from riskltl.mdp.solvers.fast.graph import _hops_to, _rows_closed
-from riskltl.mdp.solvers.fast.linear import _limit_heap_growth, _restrict, _Sub
+from riskltl.mdp.solvers.fast.linear import _limit_heap_growth, _release_free_heap, _restrict, _Sub
 from riskltl.mdp.solvers.fast.policy_iteration import _policy_iteration, _Run
+
+
+_GS_MAX_PAIRS = 200_000  # Gauss–Seidel improvement layer by layer up to this many variable pairs
 
 
 class Decomposition:
@@ -56,6 +59,7 @@ class Decomposition:
         self._heur: _Run | None = None
         if N * A >= 50_000:
             _limit_heap_growth()
+            _release_free_heap()
         self._setup()
 
     @property
@@ -108,6 +112,8 @@ class Decomposition:
         self.Tvf = Tvf
         off = Tvf @ np.column_stack([self.run_f.V, self.run_f.R])
         self.sub = _Sub(Tvv, off, self.goal[vi], self.cost[vi], self.avail[vi], g, blocks=True)
+        if vi.size * A <= _GS_MAX_PAIRS:
+            self.sub.gs_dist = self._dist[vi]  # switched on by FastSolver once it has solved (replans)
 
     def _start(self, sub: _Sub, act: np.ndarray) -> _Run:
         """A warm start: ``act`` evaluated approximately (or exactly when γ is near 1)."""

@@ -49,6 +49,23 @@ def _limit_heap_growth() -> None:
         pass
 
 
+def _release_free_heap() -> None:
+    """On glibc, hand the free parts of the heap back to the system (``malloc_trim``).
+
+    A product build frees many mid-sized arrays (its per-layer temporaries, below glibc's mmap
+    threshold) that stay resident in the heap: about 1 GB at 10⁶ states, on which the solver's
+    own peak would otherwise stack. Elsewhere (or if it fails) nothing happens.
+    """
+    try:
+        import ctypes
+        import ctypes.util
+
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(0)
+    except Exception:  # not glibc
+        pass
+
+
 class _DenseLU:
     """SuperLU's interface (``solve(B, trans)``, ``nnz``) for a tiny matrix, by its dense inverse:
     a solve of a model of a few dozen states then needs neither SuperLU nor the import of
@@ -153,13 +170,40 @@ class _Sub:
         self.pos: np.ndarray | None = None  # inverse of order
         self.groups: np.ndarray | None = None  # block boundaries in that order
         self.group_start: np.ndarray | None = None
+        self.layers: list[tuple[np.ndarray, sp.csr_array, np.ndarray, np.ndarray]] | None = None
+        self.gs_ok = False  # Gauss–Seidel improvement steps allowed (policy_iteration)
+        self.gs_dist: np.ndarray | None = None  # the hop distances its layers come from
         if blocks and self.n >= _BLOCK_MIN_STATES:
             self._blocks()
 
+    def set_layers(self, dist: np.ndarray) -> None:
+        """Gauss–Seidel layers: the states by hop distance to the goal (nearest first), each with
+        its rows of ``T``, their flat pair indices and availability (small models only)."""
+        order = np.argsort(dist, kind="stable")
+        d = dist[order]
+        cuts = np.concatenate([[0], np.flatnonzero(np.diff(d)) + 1, [order.size]])
+        A = self.A
+        flat_all = (order[:, None] * A + np.arange(A)[None, :]).ravel()
+        Tp = self.T[flat_all]  # the rows in layer order, gathered once
+        ip, ind, dat = Tp.indptr, Tp.indices, Tp.data
+        out = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            r0, r1 = int(a) * A, int(b) * A
+            e0, e1 = int(ip[r0]), int(ip[r1])
+            TL = sp.csr_array((dat[e0:e1], ind[e0:e1], ip[r0:r1 + 1] - e0), shape=(r1 - r0, self.n))
+            out.append((order[a:b], TL, flat_all[r0:r1], self.avail[order[a:b]]))
+        self.layers = out
+
     def union_graph(self) -> sp.csr_array:
-        """State graph ``z → z'`` for any action (duplicates kept; no copy of the indices)."""
+        """State graph ``z → z'`` for any action, each edge once (float64 data, as SciPy's graph
+        routines want it: the duplicates of the ``A`` actions are merged first, so the graph
+        holds about a third of ``T``'s entries at 10⁵–10⁶ states and is built and searched
+        faster than the raw pattern)."""
         T = self.T
-        return sp.csr_array((np.ones(T.nnz, dtype=np.int8), T.indices, T.indptr[:: self.A]), shape=(self.n, self.n))
+        U = sp.csr_array((np.ones(T.nnz, dtype=np.int8), T.indices.copy(), T.indptr[:: self.A].copy()),
+                         shape=(self.n, self.n))
+        U.sum_duplicates()
+        return sp.csr_array((np.ones(U.nnz), U.indices, U.indptr), shape=(self.n, self.n))
 
     def _blocks(self) -> None:
         """Groups of strongly connected components in topological order, sinks first."""
@@ -366,8 +410,10 @@ class _Sub:
 def _restrict(T: sp.csr_array, states: np.ndarray, A: int, pos_in: np.ndarray,
               pos_out: np.ndarray | None = None) -> tuple[sp.csr_array, sp.csr_array | None]:
     """Rows of ``states`` (all actions); columns split into those with ``pos_in ≥ 0`` (re-indexed)
-    and, if given, those with ``pos_out ≥ 0``. Done in chunks of rows (bounded extra memory);
-    small matrices by SciPy's indexing (faster there, and its copies are small)."""
+    and, if given, those with ``pos_out ≥ 0``. Small matrices by SciPy's indexing (faster there,
+    and its copies are small); large ones in two passes over chunks of rows — count, then fill
+    the final arrays — so the extra memory is the result plus one chunk (at 10⁶ states a
+    one-pass copy held the restricted entries twice, 0.6 GB more at the peak)."""
     if T.nnz <= _SCIPY_RESTRICT_NNZ:
         R = T[(states[:, None] * A + np.arange(A)[None, :]).ravel()]
         Tin = sp.csr_array(R[:, np.flatnonzero(pos_in >= 0)])
@@ -380,45 +426,48 @@ def _restrict(T: sp.csr_array, states: np.ndarray, A: int, pos_in: np.ndarray,
     lo = ip[states * A].astype(np.int64)
     hi = ip[states * A + A].astype(np.int64)
     chunk = max(1, int(4_000_000 // max(1.0, (hi - lo).mean() if states.size else 1.0)))
+
+    def pieces():
+        """Per chunk of states: first output row, entries' row ids, columns and data indices."""
+        for c0 in range(0, states.size, chunk):
+            st = states[c0:c0 + chunk]
+            rows = (st[:, None] * A + np.arange(A)[None, :]).ravel()
+            a, b = ip[rows].astype(np.int64), ip[rows + 1].astype(np.int64)
+            ln = b - a
+            idx = np.repeat(a - np.cumsum(ln) + ln, ln) + np.arange(int(ln.sum()), dtype=np.int64)
+            yield c0 * A, rows.size, np.repeat(np.arange(rows.size, dtype=np.int32), ln), idx
+
     cnt_in = np.zeros(nrow, dtype=np.int64)
     cnt_out = np.zeros(nrow, dtype=np.int64) if pout32 is not None else None
-    parts_in: list[tuple[np.ndarray, np.ndarray]] = []
-    parts_out: list[tuple[np.ndarray, np.ndarray]] = []
-    for c0 in range(0, states.size, chunk):
-        st = states[c0:c0 + chunk]
-        rows = (st[:, None] * A + np.arange(A)[None, :]).ravel()
-        a, b = ip[rows].astype(np.int64), ip[rows + 1].astype(np.int64)
-        ln = b - a
-        idx = np.repeat(a - np.cumsum(ln) + ln, ln) + np.arange(int(ln.sum()), dtype=np.int64)
-        cols = T.indices[idx]
-        dat = T.data[idx]
-        del idx
-        rid = np.repeat(np.arange(rows.size, dtype=np.int32), ln)
-        pi = pin32[cols]
-        keep = pi >= 0
-        r0 = c0 * A
-        cnt_in[r0:r0 + rows.size] = np.bincount(rid[keep], minlength=rows.size)
-        parts_in.append((dat[keep], pi[keep]))
-        if pout32 is not None and cnt_out is not None:
-            out = ~keep
-            cnt_out[r0:r0 + rows.size] = np.bincount(rid[out], minlength=rows.size)
-            parts_out.append((dat[out], pout32[cols[out]]))
-        del cols, dat, rid, pi, keep
+    for r0, nr, rid, idx in pieces():  # pass 1: entries per output row
+        keep = pin32[T.indices[idx]] >= 0
+        cnt_in[r0:r0 + nr] = np.bincount(rid[keep], minlength=nr)
+        if cnt_out is not None:
+            cnt_out[r0:r0 + nr] = np.bincount(rid[~keep], minlength=nr)
 
-    def assemble(parts: list[tuple[np.ndarray, np.ndarray]], cnt: np.ndarray, ncol: int) -> sp.csr_array:
+    def empty(cnt: np.ndarray, ncol: int) -> sp.csr_array:
         ptr = np.zeros(nrow + 1, dtype=np.int64)
         np.cumsum(cnt, out=ptr[1:])
         nnz = int(ptr[-1])
-        data = np.empty(nnz)
-        ind = np.empty(nnz, dtype=np.int32 if nnz < 2**31 else np.int64)
-        k = 0
-        while parts:
-            d, c = parts.pop(0)
-            data[k:k + d.size] = d
-            ind[k:k + d.size] = c
-            k += d.size
-        return sp.csr_array((data, ind, ptr.astype(ind.dtype)), shape=(nrow, ncol))
+        it = np.int32 if nnz < 2**31 and ncol < 2**31 else np.int64
+        return sp.csr_array((np.empty(nnz), np.empty(nnz, dtype=it), ptr.astype(it)), shape=(nrow, ncol))
 
-    Tin = assemble(parts_in, cnt_in, int((pos_in >= 0).sum()))
-    Tout = assemble(parts_out, cnt_out, int((pos_out >= 0).sum())) if pos_out is not None and cnt_out is not None else None
+    Tin = empty(cnt_in, int((pos_in >= 0).sum()))
+    del cnt_in
+    Tout = empty(cnt_out, int((pos_out >= 0).sum())) if pos_out is not None and cnt_out is not None else None
+    del cnt_out
+    k_in = k_out = 0
+    for _, _, _, idx in pieces():  # pass 2: fill in row order
+        cols = T.indices[idx]
+        pi = pin32[cols]
+        keep = pi >= 0
+        m = int(keep.sum())
+        Tin.data[k_in:k_in + m] = T.data[idx[keep]]
+        Tin.indices[k_in:k_in + m] = pi[keep]
+        k_in += m
+        if Tout is not None and pout32 is not None:
+            out = ~keep
+            Tout.data[k_out:k_out + idx.size - m] = T.data[idx[out]]
+            Tout.indices[k_out:k_out + idx.size - m] = pout32[cols[out]]
+            k_out += idx.size - m
     return Tin, Tout

@@ -18,6 +18,7 @@ _EPS_INTERVAL = 1e-14  # optimality intervals of vertices (see _interval)
 _BELL_TARGET = 1e-10  # phase-1 tolerance at most this × (1 − γ) (see _tols)
 _EPS_FLOOR = 2e-15  # ... and at least this × the value scale
 _MAX_PI_ITERATIONS = 10_000
+_GS_AFTER = 3  # Gauss–Seidel improvement from this step on (a cascade of switches)
 _CHEAP_SWITCHES = MAX_NEW_COLUMNS  # at most this many switches: exact (low-rank) evaluation
 
 
@@ -81,6 +82,9 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
     fac, rv, rr, exact = start.fac, start.rv, start.rr, start.exact
     last = fac
     approx_left = 30 if sweeps else 0
+    # a warm start from an exact vertex that still switches after a few steps: a cascade
+    gs = sub.gs_ok and start.exact
+    gs_base: list[np.ndarray] | None = None
     it = 0
 
     def qw(Wv: np.ndarray) -> np.ndarray:
@@ -112,7 +116,16 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
             W = V * cw[0] + R * cw[1]
             exact = True
             continue
-        act = np.where(sw, np.argmax(Q, axis=1), act)
+        if gs and it > _GS_AFTER:
+            if sub.layers is None:
+                sub.set_layers(sub.gs_dist)
+            prev_act = act
+            if gs_base is None:
+                gs_base = _layer_rewards(sub, w, offw)
+            act, W = _gauss_seidel(sub, W, act, gs_base, tol1)
+            sw = act != prev_act
+        else:
+            act = np.where(sw, np.argmax(Q, axis=1), act)
         # few switches from a factored policy: an exact evaluation by a low-rank update of its
         # LU is about as cheap as the sweeps and saves the steps they would not settle
         cheap = last is not None and sub.groups is None and int(sw.sum()) <= _CHEAP_SWITCHES
@@ -129,11 +142,14 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
             W = V * cw[0] + R * cw[1]
             exact = True
     allowed = Q >= (best - tol1)[:, None]
+    del Q  # the (n, A) arrays of a step are 40 MB each at 10⁶ states: keep few alive at once
     # ---- phase 2: among conserving actions, the least R (largest V at λ = ∞)
     while True:
         Y = sub.q(np.column_stack([V, R]))
         QV = sub.goal[:, None] + g * Y[:, 0].reshape(n, A)
         QR = sub.cost[:, None] + g * Y[:, 1].reshape(n, A)
+        Yq = Y if keep_q else None
+        del Y
         Q2 = QV.copy() if inf else -QR
         Q2[~allowed] = -np.inf
         best2 = Q2.max(axis=1)
@@ -144,7 +160,9 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
         if it > _MAX_PI_ITERATIONS:
             raise SolverError(f"policy iteration at λ={lam!r} did not converge in {_MAX_PI_ITERATIONS} steps")
         act = np.where(sw, np.argmax(Q2, axis=1), act)
+        del Q2
         V, R, fac, rv, rr = exact_eval(act)
+    del Q2
     lo, hi = _interval(sub, QV, QR, V, R, sV, sR)
     if inf:
         hi = math.inf
@@ -152,7 +170,42 @@ def _policy_iteration(sub: _Sub, lam: float, start: _Run, sV: float, sR: float, 
         lo, hi = min(lo, lam), max(hi, lam)
     if fac is None:
         fac = sub.factor(act, last)
-    return _Run(act, V, R, fac, rv, rr, True, Y if keep_q else None, lo, hi, it)
+    return _Run(act, V, R, fac, rv, rr, True, Yq, lo, hi, it)
+
+
+def _layer_rewards(sub: _Sub, w: np.ndarray, offw: np.ndarray | None) -> list[np.ndarray]:
+    """Per Gauss–Seidel layer, the ``(n_L, A)`` part of ``Q`` that does not depend on the values:
+    ``w + γ·off``, ``−∞`` at the unavailable pairs."""
+    assert sub.layers is not None
+    out = []
+    for idx, _, flat, av in sub.layers:
+        b = np.repeat(w[idx], sub.A).reshape(idx.size, sub.A)
+        if offw is not None:
+            b = b + sub.gamma * offw[flat].reshape(idx.size, sub.A)
+        b[~av] = -np.inf
+        out.append(b)
+    return out
+
+
+def _gauss_seidel(sub: _Sub, W: np.ndarray, act: np.ndarray, base: list[np.ndarray],
+                  tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """One improvement pass layer by layer from the goal: each layer's actions are improved on
+    the values the layers before it just received, and its values backed up under them
+    (``base``: :func:`_layer_rewards`)."""
+    assert sub.layers is not None
+    W = W.copy()
+    act = act.copy()
+    g, A = sub.gamma, sub.A
+    for (idx, TL, _, _), b in zip(sub.layers, base):
+        Q = b + g * (TL @ W).reshape(idx.size, A)
+        ar = np.arange(idx.size)
+        a0 = act[idx]
+        j = Q.argmax(axis=1)
+        cur, best = Q[ar, a0], Q[ar, j]
+        s = best > cur + tol
+        act[idx] = np.where(s, j, a0)
+        W[idx] = np.where(s, best, cur)
+    return act, W
 
 
 def _interval(sub: _Sub, QV: np.ndarray, QR: np.ndarray, V: np.ndarray, R: np.ndarray, sV: float,
@@ -163,15 +216,22 @@ def _interval(sub: _Sub, QV: np.ndarray, QR: np.ndarray, V: np.ndarray, R: np.nd
     breakpoints, so certificates there stay tight; the caller widens the interval to hold the
     vertex's own ``λ`` (where its advantages are below the switching tolerance).
     """
-    a = (QV - V[:, None]) - _EPS_INTERVAL * sV
-    r = (QR - R[:, None]) + _EPS_INTERVAL * sR
-    av = sub.avail
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = a / r
-    pos = av & (r > 0)
-    neg = av & (r < 0)
-    lo = float(ratio[pos].max()) if pos.any() else -math.inf
-    hi = float(ratio[neg].min()) if neg.any() else math.inf
+    lo, hi = -math.inf, math.inf
+    n, A = QV.shape
+    step = max(1, (1 << 20) // max(A, 1))  # in row chunks: bounded temporaries at 10⁶ states
+    for s in range(0, n, step):
+        e = min(n, s + step)
+        a = (QV[s:e] - V[s:e, None]) - _EPS_INTERVAL * sV
+        r = (QR[s:e] - R[s:e, None]) + _EPS_INTERVAL * sR
+        av = sub.avail[s:e]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = a / r
+        pos = av & (r > 0)
+        neg = av & (r < 0)
+        if pos.any():
+            lo = max(lo, float(ratio[pos].max()))
+        if neg.any():
+            hi = min(hi, float(ratio[neg].min()))
     return max(lo, 0.0), hi
 
 

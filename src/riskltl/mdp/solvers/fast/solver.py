@@ -23,6 +23,15 @@ from riskltl.mdp.solvers.fast.vertices import VertexSet
 __all__ = ["FastSolver"]
 
 
+def _check_working_memory(product: Product, limit: float | None) -> None:
+    """Refuse a product whose estimated working memory on the fast path exceeds ``limit``."""
+    from riskltl.mdp.solvers.fast.memory import check_memory, solver_working_bytes
+
+    N, A, nnz = product.num_states, product.num_actions, int(product.transitions.nnz)
+    check_memory(f"fast solver on a product of {N:,} states", solver_working_bytes(N, A, nnz), limit,
+                 f"{N * A:,} state-action pairs, {nnz:,} transition entries, on top of the product itself")
+
+
 class FastSolver:
     """Vertices of the parametric problem ``max V − λR`` for one product and ``γ``.
 
@@ -32,6 +41,12 @@ class FastSolver:
         The product MDP.
     gamma
         Discount factor ``γ ∈ (0, 1)``.
+    memory_limit
+        Bytes the solver's working memory may take (default: the memory available now); a
+        product whose estimate (:func:`~riskltl.mdp.solvers.fast.memory.solver_working_bytes`)
+        exceeds it is refused before anything is allocated
+        (:class:`~riskltl.mdp.solvers.fast.memory.MemoryLimitError`, a
+        :class:`~riskltl.errors.SolverError`).
 
     Notes
     -----
@@ -52,9 +67,10 @@ class FastSolver:
         Wall time of the set-up [s].
     """
 
-    def __init__(self, product: Product, gamma: float):
+    def __init__(self, product: Product, gamma: float, memory_limit: float | None = None):
         t0 = time.perf_counter()
         self.gamma = g = _check_gamma(gamma)
+        _check_working_memory(product, memory_limit)
         # a weak reference: the solver is cached per product, and must not keep it alive
         self._product = weakref.ref(product)
         self.decomposition = Decomposition(product, g)
@@ -131,6 +147,10 @@ class FastSolver:
             # the threshold is at the least risk (within the tolerance)
             found = (vinf, vinf, 1.0, max(vinf.lo, 0.0), vinf, None)
         vl, vh, th, lam, cert, dual0 = found
+        # from now on (replans: warm starts from vertices computed for another state, often far
+        # from the new λ*), cascades of switches are improved layer by layer from the goal; the
+        # first solve's warm starts are near, and building the layers would only cost it time
+        dec.sub.gs_ok = dec.sub.gs_dist is not None
         out = assemble(vs, z0, vl, vh, th)
         if soft is None:
             if dual0 is not None:

@@ -89,7 +89,7 @@ class VertexSet:
     def _remember(self, v: Vertex) -> None:
         self._cached.pop(id(v), None)
         self._cached[id(v)] = v
-        while len(self._cached) > 2:
+        while len(self._cached) > 1:  # the newest always; older ones within the budget
             tot = sum(x.run.fac.nnz for x in self._cached.values() if x.run.fac is not None)
             if tot <= _FACTOR_CACHE_ENTRIES:
                 break
