@@ -211,6 +211,7 @@ def _ego_mdp(ctx: _Ctx, spec: ScenarioSpec, grid: Any, smap: Any,
 
 def _road_users(ctx: _Ctx, spec: ScenarioSpec, grid: Any = None, smap: Any = None) -> list[Any]:
     """The road users in file order (their chains step with the planning step)."""
+    from riskltl.vehicle.countdown_light import CountdownLight
     from riskltl.vehicle.road_user import OncomingVehicle, Pedestrian
     from riskltl.vehicle.traffic_light import TrafficLight
 
@@ -224,6 +225,10 @@ def _road_users(ctx: _Ctx, spec: ScenarioSpec, grid: Any = None, smap: Any = Non
                         label=u.label, delay_s=u.delay_s)
         elif isinstance(u, ZoneSpec):
             obj = _zone(ctx, k, u, a.step_s, grid, smap)
+        elif isinstance(u, TrafficLightSpec) and u.model == "green-countdown":
+            obj = _wrap(ctx, k, CountdownLight, u.name, green_s=u.green_s, red_s=u.red_s, countdown_s=u.countdown_s,
+                        yellow_s=u.yellow_s, offset_s=u.offset_s, step_s=a.step_s, green_label=u.green_label,
+                        position_xy=None if u.position is None else tuple(u.position))
         elif isinstance(u, TrafficLightSpec):
             obj = _wrap(ctx, k, TrafficLight, u.name, green_s=u.green_s, red_s=u.red_s, yellow_s=u.yellow_s,
                         offset_s=u.offset_s, step_s=a.step_s, p_green_to_next=u.p_green_to_next,

@@ -169,11 +169,12 @@ class TrafficLightSpec:
     p_red_to_green: float | None = _opt(None, "Chain: switching probability out of red per step.", "1", ge=0, le=1)
     green_label: str = _opt("g", "Atom true while green.")
     position: list[float] | None = _opt(None, "Where the light stands `[x, y]` (pictures).", "m", length=2)
-    model: Literal["memoryless", "phase-clock", "phase-bins"] = _opt(
+    model: Literal["memoryless", "phase-clock", "phase-bins", "green-countdown"] = _opt(
         "memoryless", "Planning chain: `memoryless` (green/red states with geometric sojourns, the paper's), "
         "`phase-clock` (one state per planning step of the known cycle, deterministic; durations and offset "
-        "must be whole multiples of the step) or `phase-bins` (each phase cut into bins of `bin_s`, left "
-        "with probability step / bin length: how far the phase has run, to a bin).")
+        "must be whole multiples of the step), `phase-bins` (each phase cut into bins of `bin_s`, left "
+        "with probability step / bin length: how far the phase has run, to a bin) or `green-countdown` (the "
+        "last `countdown_s` of green one state per step, the rest of green, yellow and red memoryless).")
     bin_s: float | None = _opt(None, "Bin length of `model = \"phase-bins\"` (required there, refused otherwise).",
                                "s", gt=0)
     green_margin_s: float = _opt(0.0, "`model = \"phase-clock\"` only: the planner's chain reads the first and "

@@ -246,6 +246,11 @@ def _check_road_users(ctx: _Ctx, spec: ScenarioSpec) -> dict[str, Any]:
             _check_atom(ctx, f"{k}.label", u.label)
         elif isinstance(u, TrafficLightSpec):
             _check_atom(ctx, f"{k}.green_label", u.green_label)
+            if (u.countdown_s is None) == (u.model == "green-countdown") or (
+                    u.model == "green-countdown" and u.bin_s is not None):
+                raise ctx.error(f"{k}.countdown_s", f"light {u.name!r}: countdown_s is required by model = "
+                                "\"green-countdown\" and applies to it only (bin_s does not); got model = "
+                                f"{u.model!r}, countdown_s = {u.countdown_s!r}, bin_s = {u.bin_s!r}")
         elif isinstance(u, ZoneSpec):
             _check_zone(ctx, k, u)
         elif u.label is not None:
