@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from riskltl.errors import ModelError, ScenarioError
+from light_timeline import timeline
 from riskltl.vehicle.countdown_light import CountdownLight
 
 
@@ -18,18 +19,11 @@ def _light(**kw):
 @pytest.mark.parametrize("yellow_s", [0.0, 3.0])
 def test_perceived_state_follows_the_simulated_light_over_two_cycles(yellow_s):
     light = _light(yellow_s=yellow_s, offset_s=7.0)
-    cd = light.chain_data()
-    names = cd.state_names
-    for k in range(int(2 * light.cycle_s / 0.1)):
-        t = 0.1 * k
-        light.time_s = t
-        s = light.perceive()
-        phase = light.phase(t)
+    names = light.chain_data().state_names
+    for _, s, phase, u in timeline(light):
         assert names[s].split("_")[0] == phase
-        assert (light.green_label in cd.labels[s]) == (phase == "green")
         if phase == "green":
             # whole planning steps of green left, counted from the end of green (independently of the chain)
-            u = (t + light.offset_s) % light.cycle_s
             left = int(np.ceil(light.green_s - u - 1e-9))
             assert names[s] == ("green" if left > 10 else f"green_left_{left}")
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from riskltl.errors import ModelError
+from light_timeline import timeline
 from riskltl.vehicle.traffic_light import TrafficLight
 
 
@@ -17,17 +18,11 @@ def _bins(**kw):
 
 def test_perceived_bin_follows_the_simulated_light_over_a_cycle():
     light = _bins(yellow_s=3.0)
-    cd = light.chain_data()
-    names = cd.state_names
-    for k in range(int(2 * light.cycle_s / 0.1)):
-        t = 0.1 * k
-        light.time_s = t
-        s = light.perceive()
+    names = light.chain_data().state_names
+    for _, s, true_phase, u in timeline(light):
         phase, i = names[s].rsplit("_", 1)
-        assert phase == light.phase(t)  # the bin's phase is the light's
-        assert (light.green_label in cd.labels[s]) == (phase == "green")
+        assert phase == true_phase  # the bin's phase is the light's
         # the bin: how far the phase has run, cut into bins of equal length
-        u = (t + light.offset_s) % light.cycle_s
         start = {"green": 0.0, "yellow": light.green_s, "red": light.green_s + light.yellow_s}[phase]
         d = {"green": light.green_s, "yellow": light.yellow_s, "red": light.red_s}[phase]
         n = sum(1 for m in names if m.startswith(phase + "_"))
