@@ -133,6 +133,10 @@ class LoopConfig:
     ego_point_offset_m
         Distance [m] ahead of the rear axle of the point whose cell is the ego's abstract state
         and that is steered to the reference; ``None`` = the body centre of the footprint.
+    commit_moves
+        Where the policy mixes "stay" with moves and "stay" is the most likely, but the car braking
+        at ``comfort_decel_mps2`` would come to rest outside its cell, take the most likely of the
+        mixed moves: a moving car cannot stay in a cell it is leaving. Default False.
     """
 
     duration_s: float = 30.0
@@ -144,6 +148,7 @@ class LoopConfig:
     stop_speed_mps: float = 0.05
     comfort_decel_mps2: float = 3.0
     ego_point_offset_m: float | None = None
+    commit_moves: bool = False
 
     def __post_init__(self) -> None:
         _num("LoopConfig: duration_s", self.duration_s, positive=True)
@@ -158,6 +163,8 @@ class LoopConfig:
         _num("LoopConfig: comfort_decel_mps2", self.comfort_decel_mps2, positive=True)
         if self.ego_point_offset_m is not None:
             _num("LoopConfig: ego_point_offset_m", self.ego_point_offset_m)
+        if not isinstance(self.commit_moves, (bool, np.bool_)):
+            raise ScenarioError(f"LoopConfig: commit_moves must be true or false, got {self.commit_moves!r}")
 
     def steps(self, dt_s: float) -> tuple[int, int]:
         """``(control steps in duration_s, control steps per decision)`` for a time step ``dt_s``."""

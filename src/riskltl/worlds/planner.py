@@ -64,6 +64,7 @@ class Planner:
             stats.viol_decisions[i] += int(v)
         lp_ms = self._solve(prod, z)
         a, V, R = self._action(prod, z)
+        a = self._committed(a, cell)
         stats.counts["decisions"] += 1
         st.ref, note = cl.references.move_reference(a, cell, st.x)
         if note:
@@ -122,6 +123,26 @@ class Planner:
                 st.emit("lp_error", f"solve raised {type(exc).__name__}: {exc}; taking the minimum-risk action",
                         logging.WARNING)
         return lp_ms
+
+    def _committed(self, a: int, cell: int) -> int:
+        """With ``LoopConfig.commit_moves``: where the policy mixes "stay" with moves but the car,
+        braking at ``comfort_decel_mps2``, would come to rest outside ``cell``, the most likely of
+        the mixed moves instead of "stay" (a moving car cannot stay in a cell it is leaving)."""
+        cl, st = self.scene, self.state
+        names = cl.grid.move_names
+        if not cl.loop.commit_moves or self.result is None or names[a] != "stay" or self.z is None:
+            return a
+        v = max(0.0, float(st.x[3]))
+        d = v * v / (2.0 * cl.loop.comfort_decel_mps2)
+        p = cl.references.ego_point(st.x)
+        if int(cl.grid.cell_of(p[0] + d * math.cos(float(st.x[2])), p[1] + d * math.sin(float(st.x[2])))) == cell:
+            return a
+        dist = self.result.action_distribution(self.z)
+        moves = {b: w for b, w in dist.items() if names[b] != "stay" and self.prod.available[self.z, b]}  # type: ignore[union-attr]
+        if not moves:
+            return a
+        st.stats.counts["committed"] = st.stats.counts.get("committed", 0) + 1
+        return max(moves, key=lambda b: (moves[b], -b))
 
     def _action(self, prod: Product, z: int) -> tuple[int, float | None, float | None]:
         """``(move, V, R)``: the policy's move at ``z``, or the minimum-risk action as a fallback."""

@@ -405,7 +405,8 @@ def _loop_configs(ctx: _Ctx, spec: ScenarioSpec) -> tuple[Any, Any, Any]:
     sim = spec.simulation
     loop = _wrap(ctx, "simulation", LoopConfig, duration_s=sim.duration_s, decision_period_s=a.step_s,
                  target_speed_mps=sim.target_speed_mps, decision_rule=sim.decision_rule, seed=sim.seed,
-                 stop_at_goal=sim.stop_at_goal, ego_point_offset_m=spec.ego.point_offset_m)
+                 stop_at_goal=sim.stop_at_goal, ego_point_offset_m=spec.ego.point_offset_m,
+                 commit_moves=sim.commit_moves)
     vehicles = [u for u in spec.road_users if isinstance(u, VehicleUserSpec)]
     peds = [u for u in spec.road_users if isinstance(u, PedestrianSpec)]
     fp_kw: dict[str, float] = {"ego_length_m": spec.ego.length_m, "ego_width_m": spec.ego.width_m,

@@ -320,6 +320,9 @@ class SimulationSpec:
         "most-likely", "Move taken at a decision: the policy's most likely action, or a sample of π(z, ·).")
     target_speed_mps: float | None = _opt(
         None, "Reference speed of a move; default its nominal speed `|offset| · cell / step`.", "m/s")
+    commit_moves: bool = _opt(
+        False, "Where the policy mixes `stay` with moves but the car, braking at 3 m/s², would come to rest "
+        "outside its cell, take the most likely of the mixed moves (a moving car cannot stay in a cell it is leaving).")
 
 
 @dataclass(kw_only=True)
