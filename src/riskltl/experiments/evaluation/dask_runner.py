@@ -214,8 +214,8 @@ def _killed_worker(result: Any) -> bool:
 
 def _record_of(fut: Any, result: Any, task: EpisodeTask, address: str) -> dict[str, Any]:
     """The record a finished future brings: its result, or an error record for a failed task."""
-    if fut.status == "finished" and isinstance(result, dict):
-        return result
+    if isinstance(result, dict):  # a record: the task ran to its end on some worker (the future's status
+        return result             # may already read otherwise while a crashed worker's tasks are moved)
     if fut.status == "cancelled" or type(result).__name__ == "CancelledError":
         raise RiskLTLError(
             f"the dask scheduler at {address} cancelled the episodes (lost connection or scheduler shut "
